@@ -71,16 +71,28 @@ def summarize(path: Path) -> FileSummary:
     except (OSError, McapError, ValueError) as error:
         raise BagError(f'cannot read {path}: {error}') from None
     statistics = summary.statistics
-    topics = {}
-    for channel_id, channel in summary.channels.items():
-        schema = summary.schemas.get(channel.schema_id)
-        topics[channel.topic] = TopicSummary(
+    return FileSummary(path, statistics.message_start_time, statistics.message_end_time,
+                       statistics.message_count,
+                       topic_summaries(summary.channels, summary.schemas,
+                                       statistics.channel_message_counts), custom)
+
+
+def topic_summaries(channels: dict, schemas: dict, counts: dict[int, int]
+                    ) -> dict[str, TopicSummary]:
+    """Name, type, QoS, hash and message count of each topic, from MCAP channel records.
+
+    ``channels`` and ``schemas`` map ids to records, ``counts`` channel ids to messages; a
+    topic written on several channels counts the messages of all of them.
+    """
+    topics: dict[str, TopicSummary] = {}
+    for channel_id, channel in channels.items():
+        schema = schemas.get(channel.schema_id)
+        topic = topics.setdefault(channel.topic, TopicSummary(
             channel.topic, schema.name if schema else '',
             channel.metadata.get('offered_qos_profiles', ''),
-            channel.metadata.get('topic_type_hash', ''),
-            statistics.channel_message_counts.get(channel_id, 0))
-    return FileSummary(path, statistics.message_start_time, statistics.message_end_time,
-                       statistics.message_count, topics, custom)
+            channel.metadata.get('topic_type_hash', '')))
+        topic.message_count += counts.get(channel_id, 0)
+    return topics
 
 
 def bag_information(directory: Path, files: list[FileSummary], ros_distro: str) -> dict:

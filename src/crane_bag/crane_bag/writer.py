@@ -3,9 +3,10 @@
 Each file: MCAP profile ``ros2``; one schema per type (encoding ``ros2msg``, dependencies
 included); one channel per topic (encoding ``cdr``, metadata ``offered_qos_profiles`` and
 ``topic_type_hash``); chunked, compressed by chunk (zstd, lz4 or none), with message indexes
-and statistics. A file is split off by size or by duration. ``flush`` ends the chunk being
-built, writes it and fsyncs the file, so that a crash loses only what came after; ``close``
-finishes every file and writes ``metadata.yaml``.
+and statistics, and CRCs of each chunk, of the whole data section and of the summary, so
+that a reader finds any changed byte. A file is split off by size or by duration. ``flush``
+ends the chunk being built, writes it and fsyncs the file, so that a crash loses only what
+came after; ``close`` finishes every file and writes ``metadata.yaml``.
 """
 
 from contextlib import contextmanager
@@ -85,7 +86,8 @@ class BagWriter:
         path = self.directory / f'{self.directory.name}_{index}.mcap'
         with self._guard('create', path):
             stream = path.open('wb')
-            mcap = Writer(stream, chunk_size=self.chunk_size, compression=self.compression)
+            mcap = Writer(stream, chunk_size=self.chunk_size, compression=self.compression,
+                          enable_data_crcs=True)
             mcap.start(profile='ros2', library=LIBRARY)
             if self.custom_data:
                 mcap.add_metadata(CUSTOM_DATA_RECORD, self.custom_data)
