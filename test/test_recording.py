@@ -137,14 +137,16 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_second(graph, tmp_path):
         recorder.send_signal(signal.SIGKILL)
         recorder.wait()
         assert monitor.latest_sample < start + round(config.task.T / config.timing.t_0)
-    report = recover(bag)
-    assert [r.closed for r in report] == [False]
+    recovery = recover(bag)
+    assert [bool(r.problems) for r in recovery.files] == [True]        # it was cut off
+    recovered = recovery.directory
     samples = [clock.sample(deserialize_message(m.data, JointState).header.stamp)
-               for m in Bag(bag).messages(['/state'])]
+               for m in Bag(recovered).messages(['/state'])]
     distinct = sorted(set(samples))
     assert distinct == list(range(distinct[0], distinct[-1] + 1))     # no gap
     assert distinct[0] <= start and distinct[-1] >= published_before
-    assert len(load_metadata(bag)['relative_file_paths']) == 1
+    assert len(load_metadata(recovered)['relative_file_paths']) == 1
+    assert load_metadata(recovered)['custom_data']['crane.config_yaml']
 
 
 def with_recorder_parameters(tmp_path: Path, **values) -> Path:

@@ -134,6 +134,26 @@ def bag_information(directory: Path, files: list[FileSummary], ros_distro: str) 
     }
 
 
+def file_counts(information: dict) -> dict[str, int]:
+    """Messages per file name that a ``rosbag2_bagfile_information`` map counts."""
+    entries = information.get('files')
+    return {entry['path']: entry['message_count'] for entry in
+            (entries if isinstance(entries, list) else [])
+            if isinstance(entry, dict) and isinstance(entry.get('path'), str)
+            and isinstance(entry.get('message_count'), int)}
+
+
+def topic_counts(information: dict) -> dict[str, int]:
+    """Messages per topic name that a ``rosbag2_bagfile_information`` map counts."""
+    entries = information.get('topics_with_message_count')
+    counts = {}
+    for entry in entries if isinstance(entries, list) else []:
+        topic = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if isinstance(topic, dict) and isinstance(entry.get('message_count'), int):
+            counts[topic.get('name')] = entry['message_count']
+    return counts
+
+
 def dump_information(information: dict) -> str:
     return yaml.safe_dump(information, sort_keys=False, default_flow_style=False)
 

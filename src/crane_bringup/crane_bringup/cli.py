@@ -246,10 +246,15 @@ def run_bag_info(args: argparse.Namespace) -> int:
 
 def run_bag_recover(args: argparse.Namespace) -> int:
     from crane_bag.recovery import recover
-    for entry in recover(Path(args.directory)):
-        state = 'closed, left as it was' if entry.closed else 'cut off: rewritten'
-        print(f'{entry.path}: {entry.messages} messages ({state})')
-    print(f'wrote {Path(args.directory) / "metadata.yaml"}')
+    recovery = recover(Path(args.directory))
+    for entry in recovery.files:
+        print(entry.describe())
+    for reason in recovery.not_carried:
+        print(f'not carried over: {reason}')
+    carried = ''.join(f', {name}' for name in recovery.carried)
+    kept = sum(entry.kept for entry in recovery.files)
+    print(f'wrote the bag {recovery.directory}: {kept} messages, metadata.yaml{carried} '
+          f'(./crane bag info {recovery.directory}); {recovery.source} is as it was')
     return 0
 
 
@@ -420,8 +425,8 @@ def parser() -> argparse.ArgumentParser:
     info = bag_commands.add_parser('info', help='topics, types, counts, duration')
     info.add_argument('bag', help='a bag directory or an .mcap file')
     info.set_defaults(handler=run_bag_info, alpha=None)
-    recover = bag_commands.add_parser('recover', help='close the files of a killed recording '
-                                      'and write metadata.yaml')
+    recover = bag_commands.add_parser('recover', help='write what is intact in a damaged or '
+                                      'cut-off bag DIR into a new bag DIR-recovered')
     recover.add_argument('directory')
     recover.set_defaults(handler=run_bag_recover, alpha=None)
     play = commands.add_parser('replay', help='publish a bag as recorded (like ros2 bag play),'
