@@ -71,16 +71,28 @@ def summarize(path: Path) -> FileSummary:
     except (OSError, McapError, ValueError) as error:
         raise BagError(f'cannot read {path}: {error}') from None
     statistics = summary.statistics
-    topics = {}
-    for channel_id, channel in summary.channels.items():
-        schema = summary.schemas.get(channel.schema_id)
-        topics[channel.topic] = TopicSummary(
+    return FileSummary(path, statistics.message_start_time, statistics.message_end_time,
+                       statistics.message_count,
+                       topic_summaries(summary.channels, summary.schemas,
+                                       statistics.channel_message_counts), custom)
+
+
+def topic_summaries(channels: dict, schemas: dict, counts: dict[int, int]
+                    ) -> dict[str, TopicSummary]:
+    """Name, type, QoS, hash and message count of each topic, from MCAP channel records.
+
+    ``channels`` and ``schemas`` map ids to records, ``counts`` channel ids to messages; a
+    topic written on several channels counts the messages of all of them.
+    """
+    topics: dict[str, TopicSummary] = {}
+    for channel_id, channel in channels.items():
+        schema = schemas.get(channel.schema_id)
+        topic = topics.setdefault(channel.topic, TopicSummary(
             channel.topic, schema.name if schema else '',
             channel.metadata.get('offered_qos_profiles', ''),
-            channel.metadata.get('topic_type_hash', ''),
-            statistics.channel_message_counts.get(channel_id, 0))
-    return FileSummary(path, statistics.message_start_time, statistics.message_end_time,
-                       statistics.message_count, topics, custom)
+            channel.metadata.get('topic_type_hash', '')))
+        topic.message_count += counts.get(channel_id, 0)
+    return topics
 
 
 def bag_information(directory: Path, files: list[FileSummary], ros_distro: str) -> dict:
@@ -120,6 +132,26 @@ def bag_information(directory: Path, files: list[FileSummary], ros_distro: str) 
         'custom_data': custom,
         'ros_distro': ros_distro,
     }
+
+
+def file_counts(information: dict) -> dict[str, int]:
+    """Messages per file name that a ``rosbag2_bagfile_information`` map counts."""
+    entries = information.get('files')
+    return {entry['path']: entry['message_count'] for entry in
+            (entries if isinstance(entries, list) else [])
+            if isinstance(entry, dict) and isinstance(entry.get('path'), str)
+            and isinstance(entry.get('message_count'), int)}
+
+
+def topic_counts(information: dict) -> dict[str, int]:
+    """Messages per topic name that a ``rosbag2_bagfile_information`` map counts."""
+    entries = information.get('topics_with_message_count')
+    counts = {}
+    for entry in entries if isinstance(entries, list) else []:
+        topic = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if isinstance(topic, dict) and isinstance(entry.get('message_count'), int):
+            counts[topic.get('name')] = entry['message_count']
+    return counts
 
 
 def dump_information(information: dict) -> str:
