@@ -18,6 +18,9 @@ limits:           # eqs. (7)-(8)
   v_max: 0.4      # trolley speed [m/s]; the paper also forbids moving backwards
   a_max: 0.2      # trolley acceleration [m/s^2]
   theta_max: 0.0872664626  # swing angle, 5 deg [rad]
+  # Protection: a move whose speed or swing passes trip_factor x v_max or x theta_max is
+  # stopped (braked to rest within a_max). The margin keeps estimate noise from tripping it.
+  trip_factor: 1.1
 
 task:
   p_d: 0.6        # target position [m]; the move starts at rest at p = 0
@@ -74,6 +77,8 @@ sensing:
   encoder_resolution: 1.0e-4 # trolley encoder step [m] (0.1 mm)
   swing_noise: 2.0e-4        # standard deviation of the swing-angle sensor [rad]
   dropout: 0.0               # probability that a sample is lost
+  outage_start: 0.0          # a burst of lost samples: every one in [start, start +
+  outage_duration: 0.0       # duration) of plant time [s]; duration 0: none
   seed: 7                    # noise and dropout generator seed
 
 estimator:

@@ -1,6 +1,10 @@
-"""Saturation of an acceleration command to the practical constraints (7)-(8) and (29)."""
+"""Saturation of an acceleration command to the practical constraints (7)-(8) and (29), and
+what a drive accepts of the commands it receives."""
 
-from crane_core.config import Limits
+import math
+
+from crane_core.config import CraneConfig, Limits
+from crane_core.plant import friction_force
 
 
 def clip_acceleration(accel: float, speed: float, period: float, limits: Limits,
@@ -16,3 +20,26 @@ def clip_acceleration(accel: float, speed: float, period: float, limits: Limits,
     high = 0.0 if direction < 0.0 else limits.v_max
     accel = min(max(accel, (low - speed) / period), (high - speed) / period)
     return min(max(accel, -limits.a_max), limits.a_max)
+
+
+def acceleration_in_limits(accel: float, limits: Limits) -> bool:
+    """Whether a received acceleration command [m/s^2] is one a controller may send: finite,
+    |a| <= a_max (up to rounding)."""
+    return math.isfinite(accel) and abs(accel) <= limits.a_max * (1.0 + 1e-9)
+
+
+def rated_force(config: CraneConfig) -> float:
+    """The largest actuating force [N] a command within the limits can ask for.
+
+    Masses at trip_factor x a_max (3), friction (4) at trip_factor x v_max and the swing's
+    pull at trip_factor x theta_max: a drive refuses a larger force command.
+    """
+    plant, limits = config.plant, config.limits
+    return ((plant.M + plant.m) * limits.trip_factor * limits.a_max
+            + friction_force(limits.trip_factor * limits.v_max, config.friction)
+            + plant.m * plant.g * math.sin(limits.trip_factor * limits.theta_max))
+
+
+def force_in_limits(force: float, config: CraneConfig) -> bool:
+    """Whether a received force command [N] is finite and within ``rated_force``."""
+    return math.isfinite(force) and abs(force) <= rated_force(config)

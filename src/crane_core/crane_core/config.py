@@ -68,6 +68,8 @@ class Limits:
     v_max: float = _check(_positive)
     a_max: float = _check(_positive)
     theta_max: float = _check(lambda v: None if 0.0 < v < math.pi / 2 else 'must be in (0, pi/2)')
+    # the supervisor stops a move whose speed or swing passes trip_factor x v_max or theta_max
+    trip_factor: float = _check(lambda v: None if v >= 1.0 else 'must be >= 1')
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,8 @@ class SensingConfig:
     encoder_resolution: float = _check(_positive)
     swing_noise: float = _check(_positive)
     dropout: float = _check(lambda v: None if 0.0 <= v < 1.0 else 'must be in [0, 1)')
+    outage_start: float = _check(_non_negative)
+    outage_duration: float = _check(_non_negative)
     seed: int = _check(_non_negative, int)
 
 

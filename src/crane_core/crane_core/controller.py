@@ -1,62 +1,101 @@
-"""The one interface every controller implements, and the smooth rest-to-rest profile.
+"""The base class every controller derives from, the command pair, and the safe stop.
 
 A controller is asked for a command every ``period`` seconds with the time and the state it is
 given (measured or estimated) ``[p, v, theta, omega]``. ``command_kind`` says what the command
 is: ``'acceleration'``, the trolley acceleration [m/s^2] that a drive turns into force, or
-``'force'``, the actuating force F_a [N] itself. A controller may also have
-``update_plant(plant)``, called when a parameter step (rope length, payload mass) is measured.
+``'force'``, the actuating force F_a [N] itself. The capabilities a controller may lack
+(planning at the start, a plan to show, solver reports, parameter steps) are methods and
+attributes of the base class that default to nothing.
 """
 
 from dataclasses import replace
 import math
-from typing import Protocol, Sequence
+from typing import Sequence
 
-from crane_core.config import CraneConfig
+from crane_core.command_limits import clip_acceleration
+from crane_core.config import CraneConfig, PlantParams
 from crane_core.plant import accelerations, actuating_force_for, friction_force
 
 COMMAND_KINDS = ('acceleration', 'force')
 
 
-class Controller(Protocol):
+class Controller:
     """Time and state in, one command out, at the controller's own rate."""
 
-    command_kind: str
+    command_kind = 'acceleration'
     period: float
+    # a plan made at the start keeps the move within the limits (the MPC's constraints); the
+    # others are checked on a predicted run before a goal is accepted (crane_core.move)
+    plans_within_limits = False
+    plan = None                 # (predicted states, moves) to show, if the controller plans
+    reports: Sequence = ()      # one solver report per command, if the controller solves
+
+    def start(self, state: Sequence[float]) -> None:
+        """Prepare the move from ``state``; raise InfeasibleTaskError if it cannot be done."""
+
+    def update_plant(self, plant: PlantParams) -> None:
+        """Take measured plant parameters (rope length, masses) from now on."""
 
     def command(self, time: float, state: Sequence[float]) -> float:
         """Return the command to hold from ``time`` [s] for one period."""
+        raise NotImplementedError
 
 
-def command_pair(kind: str, value: float, state: Sequence[float],
-                 config: CraneConfig) -> tuple[float, float]:
-    """Return (acceleration [m/s^2], actuating force [N]) of a command in ``state``.
+def command_pair(kind: str, value: float, state: Sequence[float], config: CraneConfig,
+                 period: float) -> tuple[float, float]:
+    """Return (acceleration [m/s^2], actuating force [N]) of a command in ``state``, in limits.
 
-    An acceleration command's force is what the drive applies at the period's start, from
-    the inverse dynamics (10)-(12) with friction compensation; a force command's
-    acceleration is what (1)-(4) give for it, clipped to a_max (the force laws do not keep
-    to it). Both go out on the command topics; the acceleration is the estimator's input.
+    Every command path comes through here: the acceleration is clipped so that |a| <= a_max
+    and the speed at the end of the ``period`` stays within |v| <= v_max
+    (``clip_acceleration``, (7)-(8)). An acceleration command's force is what the drive
+    applies at the period's start, from the inverse dynamics (10)-(12) with friction
+    compensation. A force command's acceleration is what (1)-(4) give for it; when that is
+    out of limits the force becomes the one that gives the clipped acceleration (the force
+    laws do not keep to the limits themselves). The acceleration is the estimator's input.
     """
-    a_max = config.limits.a_max
+    limits = config.limits
     if kind == 'acceleration':
-        accel = max(-a_max, min(a_max, value))
+        accel = clip_acceleration(value, state[1], period, limits, 0.0)
         return accel, actuating_force_for(state, accel, config.plant, config.friction)
     net = value - friction_force(state[1], config.friction)          # (3), d = 0
-    return max(-a_max, min(a_max, accelerations(state, net, config.plant)[0])), value
+    free = accelerations(state, net, config.plant)[0]
+    accel = clip_acceleration(free, state[1], period, limits, 0.0)
+    if accel == free:
+        return accel, value
+    return accel, actuating_force_for(state, accel, config.plant, config.friction)
 
 
 class InfeasibleTaskError(ValueError):
     """The task cannot be done within the limits; the message names the limit."""
 
 
-class CosineProfile:
+def minimum_move_time(distance: float, v_max: float, a_max: float) -> float:
+    """Shortest rest-to-rest time over ``distance`` within the speed and acceleration limits."""
+    if distance <= v_max**2 / a_max:
+        return 2.0 * math.sqrt(distance / a_max)
+    return distance / v_max + v_max / a_max
+
+
+def check_reachable(config: CraneConfig, distance: float) -> None:
+    """Raise InfeasibleTaskError unless a rest-to-rest move over ``distance`` fits in T."""
+    limits, task = config.limits, config.task
+    needed = minimum_move_time(abs(distance), limits.v_max, limits.a_max)
+    if needed > task.T + 1e-9:
+        limit = ('limits.v_max' if abs(distance) > limits.v_max**2 / limits.a_max
+                 else 'limits.a_max')
+        raise InfeasibleTaskError(
+            f'p_d = {task.p_d} m is {abs(distance):.4g} m away: that takes at least '
+            f'{needed:.4g} s under limits.v_max = {limits.v_max} m/s and limits.a_max = '
+            f'{limits.a_max} m/s^2 ({limit} binds), more than task.T = {task.T} s')
+
+
+class CosineProfile(Controller):
     """Open-loop rest-to-rest move with a(t) = A sin(2 pi t / T), sampled every t_c.
 
     p(T) = A T^2 / (2 pi) gives A = 2 pi p_d / T^2; the peak speed is 2 p_d / T. Acceleration
     and jerk are zero at both ends, so a move much slower than the pendulum leaves little
     swing. After T it commands zero: it does not correct anything.
     """
-
-    command_kind = 'acceleration'
 
     def __init__(self, config: CraneConfig):
         task, limits = config.task, config.limits
@@ -102,21 +141,31 @@ def config_for_goal(config: CraneConfig, target: float, duration: float) -> Cran
     return replace(config, task=replace(config.task, p_d=target, T=round(periods) * t_c))
 
 
-class SafeStop:
-    """Bring the trolley to rest within a_max from the last known speed, then hold.
+class SafeStop(Controller):
+    """Bring the trolley to rest within a_max, then hold it there.
 
-    Used when the state is no longer known (a stale estimate): it decelerates at most a_max
-    per period, tracking the speed its own commands leave, and then commands zero.
+    Each period it commands the deceleration that zeroes the speed by the period's end, at
+    most a_max: closed on the speed of the state it is given, or, once the state is no
+    longer known (``blind``: a stale estimate), on the speed its own commands leave.
     """
 
-    command_kind = 'acceleration'
-
-    def __init__(self, config: CraneConfig, speed: float):
-        self.period = config.timing.t_c
+    def __init__(self, config: CraneConfig, period: float, speed: float):
+        self.period = period
         self._a_max = config.limits.a_max
         self._speed = speed
+        self._blind = False
+
+    def blind(self) -> None:
+        """Track the speed from here on by the commands alone: the state is stale."""
+        self._blind = True
 
     def command(self, time: float, state: Sequence[float]) -> float:
-        accel = max(-self._a_max, min(self._a_max, -self._speed / self.period))
-        self._speed += accel * self.period
+        speed = self._speed if self._blind else state[1]
+        accel = max(-self._a_max, min(self._a_max, -speed / self.period))
+        self._speed = speed + accel * self.period
         return accel
+
+    @property
+    def at_rest(self) -> bool:
+        """Whether its last command left the trolley at rest (as far as it knows)."""
+        return abs(self._speed) < 1e-9

@@ -21,10 +21,11 @@ import math
 from typing import Sequence
 
 from crane_core.config import CraneConfig, PlantParams
+from crane_core.controller import Controller
 from crane_core.plant import friction_force, mechanical_energy
 
 
-class _EnergyLaw:
+class _EnergyLaw(Controller):
     """Shared plumbing: period, plant, friction compensation; subclasses give F of (33)-(35)."""
 
     command_kind = 'force'

@@ -30,7 +30,7 @@ from typing import Sequence
 
 from crane_core.command_limits import clip_acceleration
 from crane_core.config import CraneConfig
-from crane_core.controller import InfeasibleTaskError
+from crane_core.controller import Controller, InfeasibleTaskError
 
 SHAPERS = ('zv', 'zvd')
 
@@ -85,7 +85,7 @@ def trapezoid_for(distance: float, duration: float, accel: float, v_max: float) 
     return Trapezoid(distance, accel, min(speed, v_max))
 
 
-class ShapedMove:
+class ShapedMove(Controller):
     """A ZV- or ZVD-shaped trapezoid with position feedback; one instance runs one move."""
 
     command_kind = 'acceleration'

@@ -32,6 +32,7 @@ from scipy import linalg
 
 from crane_core.command_limits import clip_acceleration
 from crane_core.config import CraneConfig, PlantParams
+from crane_core.controller import Controller
 from crane_core.linear_model import discretize
 
 
@@ -54,7 +55,7 @@ def integral_lqr_gain(config: CraneConfig, plant: PlantParams) -> np.ndarray:
                            h_aug.T @ cost_to_go @ g_aug)[0]
 
 
-class IntegralLqr:
+class IntegralLqr(Controller):
     """LQR with integral action and saturation without wind-up; one instance runs one move.
 
     ``integral`` is the integral of p - p_d [m s] accumulated so far.

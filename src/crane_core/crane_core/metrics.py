@@ -6,6 +6,8 @@ summed: braking work counts negative (regenerated), as in the paper; ``energy_po
 counts only the intervals where the drive delivers work.
 """
 
+from dataclasses import replace
+
 import numpy as np
 
 from crane_core.config import CraneConfig
@@ -72,25 +74,43 @@ def compute_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -
     return metrics
 
 
+def partial_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -> dict:
+    """The metrics of a move cut short, over the samples it has; ``complete`` is False.
+
+    Everything is computed as compute_metrics does, with T taken as the end of the record
+    when it ends before T, and the residual window shortened to fit; ``terminal_met`` is
+    False, since the move did not end, and ``ended_at_s`` says where the record ends.
+    """
+    covered = float(trajectory.time[-1] - trajectory.time[0])
+    task_time = min(config.task.T, covered)
+    cut = replace(config, task=replace(config.task, T=task_time),
+                  metrics=replace(config.metrics,
+                                  residual_window=min(config.metrics.residual_window, task_time),
+                                  hold_window=covered - task_time))
+    metrics = compute_metrics(trajectory, cut, alpha)
+    metrics.update(terminal_met=False, complete=False, ended_at_s=covered)
+    return metrics
+
+
 IDLE_HISTORY = 10_000      # samples kept between moves
 
 
 class MoveMetrics:
-    """The metrics of the latest move, computed as its ground-truth samples come in.
+    """The metrics of the latest move, computed as its samples come in (every plant step).
 
-    ``start`` at the move's first sample with the move's configuration; ``add`` each sample
-    (state [p, v, theta, omega], effort = F_a over the interval before it); once the hold
-    window after T is complete, ``add`` returns the move's metrics (compute_metrics).
+    ``start`` at the move's first sample with the move's configuration and alpha; ``add``
+    each sample (state [p, v, theta, omega], effort = F_a over the interval before it); once
+    the hold window after T is complete, ``add`` returns the move's metrics (compute_metrics).
     """
 
-    def __init__(self, alpha: float, fill_gaps: bool):
-        self.alpha, self.fill_gaps = alpha, fill_gaps
+    def __init__(self):
         self.samples: dict[int, tuple] = {}
         self.config: CraneConfig | None = None
+        self.alpha = 0.0
         self.start_sample = self.end_sample = 0
 
-    def start(self, start_sample: int, config: CraneConfig) -> None:
-        self.config, self.start_sample = config, start_sample
+    def start(self, start_sample: int, config: CraneConfig, alpha: float) -> None:
+        self.config, self.alpha, self.start_sample = config, alpha, start_sample
         self.end_sample = start_sample + round(
             (config.task.T + config.metrics.hold_window) / config.timing.t_0)
         self.samples = {n: x for n, x in self.samples.items() if n >= start_sample}
@@ -99,7 +119,7 @@ class MoveMetrics:
         """Take one sample; return the move's metrics when it completes the hold window.
 
         Between moves the recent samples are kept, since the news that a move started may
-        come after its first samples. LostSamplesError if the move lacks samples.
+        come after its first samples.
         """
         self.samples[sample] = (state, effort)
         if self.config is None:
@@ -108,9 +128,8 @@ class MoveMetrics:
             return None
         if sample != self.end_sample:
             return None
-        trajectory, lost = sampled_trajectory(self.samples, self.start_sample, self.end_sample,
-                                              self.config, self.fill_gaps)
+        trajectory, _ = sampled_trajectory(self.samples, self.start_sample, self.end_sample,
+                                           self.config, fill_gaps=False)
         metrics = compute_metrics(trajectory, self.config, self.alpha)
-        metrics['lost_state_samples'] = lost
         self.config = None
         return metrics

@@ -32,7 +32,7 @@ import numpy as np
 from scipy import linalg
 
 from crane_core.config import CraneConfig, PlantParams
-from crane_core.controller import InfeasibleTaskError
+from crane_core.controller import check_reachable, Controller, InfeasibleTaskError
 from crane_core.linear_model import discretize
 from crane_core.mpc_qp import mechanical_energy_form, ShrinkingHorizonQp, SOLVED
 
@@ -66,13 +66,6 @@ def friction_power(velocity: np.ndarray, config: CraneConfig):
     return value, slope, curvature
 
 
-def minimum_move_time(distance: float, v_max: float, a_max: float) -> float:
-    """Shortest rest-to-rest time over ``distance`` within the speed and acceleration limits."""
-    if distance <= v_max**2 / a_max:
-        return 2.0 * math.sqrt(distance / a_max)
-    return distance / v_max + v_max / a_max
-
-
 def hold_gain(config: CraneConfig) -> np.ndarray:
     """LQR gain on (14) at t_c that holds x = [p - p_d, v, theta, omega] at zero."""
     g, h = discretize(config.plant.l, config.plant.g, config.timing.t_c)
@@ -82,7 +75,7 @@ def hold_gain(config: CraneConfig) -> np.ndarray:
                            h[None, :] @ cost_to_go @ g)[0]
 
 
-class EnergySwingMpc:
+class EnergySwingMpc(Controller):
     """Shrinking-horizon MPC of the paper; one instance runs one move, starting at t = 0.
 
     ``command(t, state)`` is called every t_c with the measured state [p, v, theta, omega].
@@ -92,6 +85,7 @@ class EnergySwingMpc:
     """
 
     command_kind = 'acceleration'
+    plans_within_limits = True
 
     def __init__(self, config: CraneConfig, alpha: float | None = None):
         self.config = config
@@ -147,14 +141,7 @@ class EnergySwingMpc:
         cfg, limits = self.config, self.config.limits
         distance = cfg.task.p_d - float(state[0])
         self._direction = math.copysign(1.0, distance) if distance != 0.0 else 0.0
-        needed = minimum_move_time(abs(distance), limits.v_max, limits.a_max)
-        if needed > cfg.task.T + 1e-9:
-            limit = ('limits.v_max' if abs(distance) > limits.v_max**2 / limits.a_max
-                     else 'limits.a_max')
-            raise InfeasibleTaskError(
-                f'p_d = {cfg.task.p_d} m is {abs(distance):.4g} m away: that takes at least '
-                f'{needed:.4g} s under limits.v_max = {limits.v_max} m/s and limits.a_max = '
-                f'{limits.a_max} m/s^2 ({limit} binds), more than task.T = {cfg.task.T} s')
+        check_reachable(cfg, distance)
         # (29) 0 <= v <= v_max for the paper's forward move; mirrored for a move backwards
         speed_range = {1.0: (0.0, limits.v_max), -1.0: (-limits.v_max, 0.0),
                        0.0: (-limits.v_max, limits.v_max)}[self._direction]
@@ -234,10 +221,11 @@ class EnergySwingMpc:
                                              - 0.5 * dissipation[-1]))
 
 
-class OpenLoopPlan:
+class OpenLoopPlan(Controller):
     """The paper's open-loop baseline: the MPC's problem solved once at t = 0, played back."""
 
     command_kind = 'acceleration'
+    plans_within_limits = True
 
     def __init__(self, config: CraneConfig, alpha: float | None = None):
         self._mpc = EnergySwingMpc(config, alpha)

@@ -14,6 +14,20 @@ from crane_core.config import FrictionParams, ParameterStep, PlantParams
 
 State = tuple[float, float, float, float]
 
+# Bounds no crane's state reaches: a value beyond one is a broken sensor or message
+MAX_TRAVEL = 1e3           # [m]
+MAX_SPEED = 1e2            # [m/s]
+MAX_SWING_RATE = 1e2       # [rad/s]
+
+
+def physical(state: Sequence[float]) -> bool:
+    """Whether [p, v, theta, omega] can be a crane's: finite, the payload below the trolley
+    (|theta| < pi / 2, where (1)-(2) hold), and within MAX_TRAVEL, MAX_SPEED, MAX_SWING_RATE."""
+    p, v, theta, omega = state
+    return (math.isfinite(p) and math.isfinite(v) and math.isfinite(theta)
+            and math.isfinite(omega) and abs(p) <= MAX_TRAVEL and abs(v) <= MAX_SPEED
+            and abs(theta) < 0.5 * math.pi and abs(omega) <= MAX_SWING_RATE)
+
 
 def friction_force(velocity: float, friction: FrictionParams) -> float:
     """F_r of eq. (4) [N]: Coulomb (smoothed by tanh), viscous and quadratic terms."""

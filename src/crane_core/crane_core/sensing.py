@@ -2,7 +2,8 @@
 
 The sensors are a trolley-position encoder (quantized) and a swing-angle sensor (noisy),
 sampled every ``sensing.period``, delivered ``sensing.delay`` later, each sample lost with
-probability ``sensing.dropout``. A lost sample is delivered with NaN values, as a sensor
+probability ``sensing.dropout`` and every one lost in the outage ``[outage_start,
+outage_start + outage_duration)`` of plant time (a sensor fault's burst). A lost sample is delivered with NaN values, as a sensor
 driver reports a failed reading: the estimator drops it, counts it and predicts on.
 
 The estimator is a Kalman filter on the linear model (9), discretized exactly for each
@@ -40,6 +41,8 @@ class SensorModel:
         self._resolution = sensing.encoder_resolution
         self._noise = sensing.swing_noise
         self._dropout = sensing.dropout
+        self._outage = range(round(sensing.outage_start / t_0),
+                             round((sensing.outage_start + sensing.outage_duration) / t_0))
         self._random = np.random.default_rng(sensing.seed)
         self._pending: deque[Measurement] = deque()
 
@@ -47,7 +50,7 @@ class SensorModel:
         """Take plant sample ``sample``; return the measurements delivered at that sample."""
         if sample % self.decimation == 0:
             noise, lost = self._random.normal(0.0, 1.0), self._random.random()
-            if lost < self._dropout:
+            if lost < self._dropout or sample in self._outage:
                 self._pending.append(Measurement(sample, math.nan, math.nan))
             else:
                 position = self._resolution * round(state[0] / self._resolution)

@@ -5,12 +5,12 @@ periods and the command is held in between. It is given the true state when
 ``sensing.ideal`` is true (as in the paper), otherwise the estimator's state from the sensor
 model. An acceleration command goes through the drive model, which applies the inverse
 dynamics (10)-(12) with the nominal parameters at every plant sample, as a drive's inner
-force loop would; a force command is applied as it is. With
-``sensing.parameter_changes: measured`` the drive, the estimator and a controller that has
-``update_plant(plant)`` are told of each parameter step when it happens.
+force loop would; a force command is applied as it is. Commands come through a ``Move``,
+which limits and supervises them. With ``sensing.parameter_changes: measured`` the drive,
+the estimator and the controller are told of each parameter step when it happens.
 
 The ROS nodes step the same objects (SimulatedCrane, SensorModel, StateEstimator and the
-controllers) on the same samples, so a lockstep run of the node graph is this computation.
+Move) on the same samples, so a lockstep run of the node graph is this computation.
 """
 
 from dataclasses import dataclass
@@ -19,7 +19,8 @@ import math
 import numpy as np
 
 from crane_core.config import CraneConfig, PlantParams
-from crane_core.controller import COMMAND_KINDS, command_pair, Controller
+from crane_core.controller import COMMAND_KINDS, Controller
+from crane_core.move import Move
 from crane_core.disturbance import Disturbance
 from crane_core.plant import actuating_force_for, friction_force, ParameterSchedule, rk4_step
 from crane_core.sensing import SensorModel, StateEstimator
@@ -42,6 +43,7 @@ class Trajectory:
     disturbance: np.ndarray
     command: np.ndarray
     command_kind: str
+    stop_reason: str | None = None      # why the move was stopped, if it was
 
 
 @dataclass(frozen=True)
@@ -67,14 +69,24 @@ class SimulatedCrane:
         self.sample = 0
         self.state = (0.0, 0.0, 0.0, 0.0)
         self.command_kind, self.command = 'force', 0.0
+        self.braking = False
 
     def set_command(self, kind: str, value: float) -> None:
-        """Hold ``value`` (m/s^2 or N, per ``kind``) from this sample on."""
+        """Hold ``value`` (m/s^2 or N, per ``kind``) from this sample on; ends a quick stop."""
         if kind not in COMMAND_KINDS:
             raise ValueError(f'command kind {kind!r} is not one of {COMMAND_KINDS}')
         if not math.isfinite(value):
             raise ValueError(f'non-finite command {value!r} at sample {self.sample}')
-        self.command_kind, self.command = kind, float(value)
+        self.command_kind, self.command, self.braking = kind, float(value), False
+
+    def quick_stop(self) -> None:
+        """Brake the trolley to rest within a_max and hold it there, as a drive does itself.
+
+        A crane drive stops on its own ramp when its commands stop coming (command timeout):
+        it knows its own speed, so the ramp is closed on the true speed, sample by sample.
+        The next ``set_command`` ends it.
+        """
+        self.command_kind, self.braking = 'acceleration', True
 
     def parameter_step(self) -> PlantParams | None:
         """Apply a parameter step due at this sample; return it if it is measured."""
@@ -90,6 +102,9 @@ class SimulatedCrane:
     def step(self) -> Step:
         """Integrate one t_0 with the held command; return what acted over the interval."""
         t_0, state = self._t_0, self.state
+        if self.braking:
+            a_max = self._config.limits.a_max
+            self.command = max(-a_max, min(a_max, -state[1] / t_0))
         if self.command_kind == 'acceleration':
             # The drive holds its force over the step: it compensates friction at the step's
             # mid-point speed, which the stiff tanh of (4) makes matter near rest.
@@ -105,17 +120,16 @@ class SimulatedCrane:
         return acted
 
 
-def simulate(config: CraneConfig, controller: Controller,
-             friction_compensation: bool = True) -> Trajectory:
-    """Run the task from rest at p = 0 over [0, T] and the hold window after it."""
+def simulate(config: CraneConfig, controller: Controller, friction_compensation: bool = True,
+             supervised: bool = True) -> Trajectory:
+    """Run the task from rest at p = 0 over [0, T] and the hold window after it.
+
+    The controller is driven by a ``Move`` (crane_core.move): commands limited, and with
+    ``supervised`` the move stopped when the crane leaves the limits; ``stop_reason`` of the
+    trajectory says why a move was stopped.
+    """
     t_0 = config.timing.t_0
-    samples_per_command = round(controller.period / t_0)
-    if samples_per_command < 1 or abs(samples_per_command * t_0 - controller.period) > 1e-9:
-        raise ValueError(f'controller period {controller.period} s is not a whole multiple of '
-                         f'timing.t_0 = {t_0} s')
-    if controller.command_kind not in COMMAND_KINDS:
-        raise ValueError(f'controller command kind {controller.command_kind!r} is not one of '
-                         f'{COMMAND_KINDS}')
+    move = Move(config, controller, 0, supervised)
     samples = round((config.task.T + config.metrics.hold_window) / t_0)
     crane = SimulatedCrane(config, friction_compensation)
     sensors = None if config.sensing.ideal else SensorModel(config)
@@ -127,28 +141,25 @@ def simulate(config: CraneConfig, controller: Controller,
     for n in range(samples):
         measured_plant = crane.parameter_step()
         if measured_plant is not None:
-            for listener in (controller, estimator):
-                if hasattr(listener, 'update_plant'):
-                    listener.update_plant(measured_plant)
+            move.update_plant(measured_plant)
+            if estimator is not None:
+                estimator.update_plant(measured_plant)
         if sensors is not None:
             for measurement in sensors.observe(n, crane.state):
                 estimator.measure(measurement)
-        if n % samples_per_command == 0:
+        if move.due(n):
             seen = crane.state if estimator is None else estimator.estimate(n)
-            command = float(controller.command(n * t_0, seen))
-            if not math.isfinite(command):
-                raise ValueError(f'controller returned a non-finite command at t = {n * t_0} s')
-            crane.set_command(controller.command_kind, command)
+            command = move.command(n, seen)
+            crane.set_command(command.kind, command.value)
             if estimator is not None:
-                accel, _ = command_pair(controller.command_kind, command, seen, config)
-                estimator.command(n, accel)
+                estimator.command(n, command.accel)
         acted = crane.step()
         forces[n], frictions[n], disturbances[n] = acted.force, acted.friction, acted.disturbance
         commands[n] = crane.command
         states[n + 1] = crane.state
     return Trajectory(time=np.arange(samples + 1) * t_0, state=states, actuating_force=forces,
                       friction=frictions, disturbance=disturbances, command=commands,
-                      command_kind=controller.command_kind)
+                      command_kind=controller.command_kind, stop_reason=move.stop_reason)
 
 
 class LostSamplesError(ValueError):
@@ -160,18 +171,16 @@ def sampled_trajectory(samples: dict[int, tuple], start: int, end: int, config,
     """Rebuild the sampled run [start, end] from the ground truth (sample -> state, effort).
 
     A sample's effort is the force that acted over the interval before it (as the plant node
-    publishes it). A lockstep run loses nothing, and a lost sample there is an error. A
-    realtime plant does not wait for a slow subscriber, so there (``fill_gaps``) lost samples
-    are interpolated and counted.
+    publishes it). Where every sample must be there (``fill_gaps`` false), a lost one is an
+    error; a reader of the plant's samples may lose some, and then (``fill_gaps``) they are
+    interpolated, held at the ends, and counted.
     """
     indices = np.arange(start, end + 1)
     have = np.array([n in samples for n in indices])
     lost = int(np.sum(~have))
-    if lost and not fill_gaps:
+    if (lost and not fill_gaps) or not np.any(have[1:]):
         raise LostSamplesError(f'{lost} ground-truth samples were lost, first '
                                f'{indices[~have][0]}')
-    if not have[0] or not have[-1]:
-        raise LostSamplesError('the first or the last ground-truth sample of the move was lost')
     known = indices[have]
     states = np.column_stack([
         np.interp(indices, known, [samples[n][0][j] for n in known]) for j in range(4)])

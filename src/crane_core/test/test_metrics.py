@@ -68,18 +68,17 @@ def test_no_hold_window(load):
 def test_move_metrics_are_those_of_the_samples_and_survive_a_late_start(load):
     config = load('metrics.hold_window=0.5')
     run = simulate(config, CosineProfile(config))
-    metrics = MoveMetrics(config.mpc.alpha, fill_gaps=False)
+    metrics = MoveMetrics()
     end = len(run.state) - 1
     effort = [0.0, *run.actuating_force]
     for n in range(0, 30):                    # the move's first samples, before the news
         assert metrics.add(n, tuple(run.state[n]), effort[n]) is None
-    metrics.start(0, config)
+    metrics.start(0, config, config.mpc.alpha)
     results = [metrics.add(n, tuple(run.state[n]), effort[n]) for n in range(30, end + 1)]
     assert all(r is None for r in results[:-1])
     expected = compute_metrics(run, config, config.mpc.alpha)
     for key in METRIC_KEYS:
         assert results[-1][key] == pytest.approx(expected[key]), key
-    assert results[-1]['lost_state_samples'] == 0
-    metrics.start(end + 1, config)
+    metrics.start(end + 1, config, config.mpc.alpha)
     with pytest.raises(LostSamplesError):
         metrics.add(end + 1 + round((config.task.T + 0.5) / config.timing.t_0), (0,) * 4, 0.0)

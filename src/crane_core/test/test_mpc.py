@@ -103,9 +103,10 @@ def test_softening_happens_only_when_needed(load, nominal_runs):
         assert all(k > config.control_moves - 4 for k in softened), alpha
         assert metrics['terminal_met'], alpha
     assert not any(r.softened for r in nominal_runs[0.01][1].reports)
-    # A push too late and too strong to absorb: 40 N for 0.1 s at 6.5 s.
+    # A push too late and too strong to absorb: 10 N for 0.2 s at 6.5 s (a 40 N one takes the
+    # trolley past the supervisor's speed trip, which stops the move instead).
     config = load('disturbance.kind=impulse', 'disturbance.window_start=6.5',
-                  'disturbance.window_end=6.7', 'disturbance.impulse_force=40')
+                  'disturbance.window_end=6.7', 'disturbance.impulse_force=10')
     mpc, trajectory, metrics = run(config)
     softened = [r.time for r in mpc.reports if r.softened]
     assert softened and min(softened) >= 6.5

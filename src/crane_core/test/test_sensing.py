@@ -42,6 +42,14 @@ def test_sensor_delay_and_dropout_are_seeded(load):
     assert 0.15 < lost / len(runs[0]) < 0.45
 
 
+def test_an_outage_loses_every_sample_in_its_window_and_only_those(load):
+    config = noisy(load, 'sensing.outage_start=1.0', 'sensing.outage_duration=0.5')
+    sensor = SensorModel(config)
+    delivered = [m for n in range(4000) for m in sensor.observe(n, (0.1, 0, 0, 0))]
+    lost = [m.sample for m in delivered if math.isnan(m.position)]
+    assert lost == list(range(2000, 3000, sensor.decimation))        # 1.0 s to 1.5 s: 100
+
+
 def test_estimator_tracks_a_move_and_counts_lost_samples(load):
     config = noisy(load, 'sensing.dropout=0.2')
     run = simulate(config, CosineProfile(config))            # the true trajectory

@@ -3,12 +3,13 @@ import math
 import numpy as np
 import pytest
 
-from crane_core.controller import CosineProfile, InfeasibleTaskError
+from crane_core.controller import command_pair, Controller, CosineProfile, InfeasibleTaskError
 from crane_core.metrics import compute_metrics
+from crane_core.plant import actuating_force_for
 from crane_core.simulation import LostSamplesError, sampled_trajectory, simulate
 
 
-class ConstantForce:
+class ConstantForce(Controller):
     command_kind = 'force'
 
     def __init__(self, force, period=0.1):
@@ -38,8 +39,8 @@ def test_commands_are_held_for_the_controller_period(config):
     assert not np.all(per_period[:, 0] == per_period[0, 0])
 
 
-def test_force_commands_are_applied_as_they_are(load):
-    config = load('friction.f_r0=0', 'friction.k_p=0', 'friction.k_r=0')
+def test_force_commands_within_the_limits_are_applied_as_they_are(load):
+    config = load('friction.f_r0=0', 'friction.k_p=0', 'friction.k_r=0', 'limits.v_max=10')
     run = simulate(config, ConstantForce(0.8025))
     assert np.all(run.actuating_force == 0.8025)
     # Without friction the horizontal momentum of trolley and payload grows as F t.
@@ -75,8 +76,6 @@ def test_rope_change_changes_the_swing_frequency(load):
 def test_bad_controllers_are_rejected(config):
     with pytest.raises(ValueError, match='whole multiple'):
         simulate(config, ConstantForce(0.0, period=0.00075))
-    with pytest.raises(ValueError, match='non-finite'):
-        simulate(config, ConstantForce(math.nan))
     unknown = ConstantForce(0.0)
     unknown.command_kind = 'torque'
     with pytest.raises(ValueError, match='command kind'):
@@ -90,13 +89,20 @@ def test_profile_rejects_an_infeasible_task(load):
         CosineProfile(load('limits.v_max=0.15'))
 
 
-def test_command_pair_gives_a_published_acceleration_within_a_max(config):
-    from crane_core.controller import command_pair
-    state = (0.1, 0.1, 0.01, 0.0)
-    accel, force = command_pair('force', 40.0, state, config)          # a 40 N push
-    assert accel == config.limits.a_max and force == 40.0
-    accel, force = command_pair('acceleration', 0.1, state, config)
+def test_command_pair_keeps_every_command_within_the_limits(config):
+    state, period = (0.1, 0.1, 0.01, 0.0), 0.1
+    accel, force = command_pair('force', 40.0, state, config, period)     # a 40 N push
+    assert accel == config.limits.a_max
+    assert force == pytest.approx(actuating_force_for(state, accel, config.plant,
+                                                      config.friction))   # not 40 N
+    accel, force = command_pair('force', 5.0, state, config, period)      # within a_max
+    assert 0.0 < accel < config.limits.a_max and force == 5.0
+    accel, force = command_pair('acceleration', 0.1, state, config, period)
     assert accel == 0.1 and force > 0.1 * (config.plant.M + config.plant.m)  # friction too
+    near_v_max = (0.1, config.limits.v_max - 0.01, 0.0, 0.0)         # 0.1 s at 0.2 m/s^2
+    accel, _ = command_pair('acceleration', 0.2, near_v_max, config, period)
+    assert accel == pytest.approx(0.1)                              # ends at v_max
+    assert command_pair('acceleration', -5.0, state, config, period)[0] == -config.limits.a_max
 
 
 def samples(indices):
@@ -111,12 +117,15 @@ def test_ground_truth_rebuilds_the_run(load):
     np.testing.assert_allclose(run.state[:, 0], 0.001 * np.arange(100, 111))
 
 
-def test_lost_samples_fail_a_lockstep_run_and_are_filled_in_realtime(load):
+def test_lost_samples_fail_where_all_are_needed_and_are_filled_where_not(load):
     gappy = samples([n for n in range(0, 11) if n not in (4, 5)])
     with pytest.raises(LostSamplesError, match='2 ground-truth samples were lost, first 4'):
         sampled_trajectory(gappy, 0, 10, load(), fill_gaps=False)
     run, lost = sampled_trajectory(gappy, 0, 10, load(), fill_gaps=True)
     assert lost == 2
     assert run.state[4, 0] == pytest.approx(0.004) and run.actuating_force[3] == pytest.approx(6.0)
-    with pytest.raises(LostSamplesError, match='last ground-truth sample'):
-        sampled_trajectory(samples(range(0, 10)), 0, 10, load(), fill_gaps=True)
+    run, lost = sampled_trajectory(samples(range(1, 10)), 0, 10, load(), fill_gaps=True)
+    assert lost == 2                                   # the ends are held
+    assert run.state[0, 0] == pytest.approx(0.001) and run.state[10, 0] == pytest.approx(0.009)
+    with pytest.raises(LostSamplesError):              # nothing after the start to hold
+        sampled_trajectory(samples([0]), 0, 10, load(), fill_gaps=True)

@@ -1,0 +1,113 @@
+import math
+
+import numpy as np
+import pytest
+
+from crane_core.controller import Controller, InfeasibleTaskError, SafeStop
+from crane_core.move import Move, Supervisor
+from crane_core.registry import BASELINE_NAMES, CONTROLLER_NAMES, make_controller, \
+    start_controller
+from crane_core.simulation import simulate
+
+AT_REST = (0.0, 0.0, 0.0, 0.0)
+
+
+class Failing(Controller):
+    """Commands ``accel`` until ``fail_at`` [s], then raises or returns ``bad``."""
+
+    def __init__(self, period=0.1, accel=0.1, fail_at=1.0, bad=math.nan):
+        self.period, self.accel, self.fail_at, self.bad = period, accel, fail_at, bad
+
+    def command(self, time, state):
+        if time < self.fail_at:
+            return self.accel
+        if isinstance(self.bad, Exception):
+            raise self.bad
+        return self.bad
+
+
+def test_every_controller_derives_from_the_base_class(config):
+    for name in CONTROLLER_NAMES:
+        controller = make_controller(name, config)
+        assert isinstance(controller, Controller), name
+        assert controller.command_kind in ('acceleration', 'force')
+
+
+@pytest.mark.parametrize('name', BASELINE_NAMES + ('profile',))
+def test_a_goal_beyond_the_limits_is_rejected_by_every_controller(load, name):
+    # the force laws and the LQR used to take any goal: eem to p_d = 100 m reached 31 m/s
+    with pytest.raises(InfeasibleTaskError, match=r'limits\.(v_max|a_max)'):
+        start_controller(name, load('task.p_d=100'), None, AT_REST)
+    start_controller(name, load(), None, AT_REST)                    # the paper's task: fine
+
+
+def test_a_goal_is_judged_from_where_the_crane_is(load):
+    config = load('task.p_d=10.3')
+    start_controller('eem', config, None, (10.0, 0.0, 0.0, 0.0))     # 0.3 m to go
+    with pytest.raises(InfeasibleTaskError):
+        start_controller('eem', config, None, AT_REST)
+
+
+def test_a_law_that_would_swing_beyond_theta_max_is_rejected(load):
+    # with 2 mrad allowed, every law's predicted swing is beyond it
+    with pytest.raises(InfeasibleTaskError, match=r'limits\.theta_max'):
+        start_controller('eem', load('limits.theta_max=0.002'), None, AT_REST)
+
+
+def test_the_supervisor_trips_beyond_trip_factor_times_the_limits(config):
+    supervisor, limits = Supervisor(config), config.limits
+    assert supervisor.fault((0.0, limits.v_max, limits.theta_max, 0.0)) is None
+    assert 'v_max' in supervisor.fault((0.0, -1.11 * limits.v_max, 0.0, 0.0))
+    assert 'theta_max' in supervisor.fault((0.0, 0.0, 1.11 * limits.theta_max, 0.0))
+    assert supervisor.fault((0.0, math.nan, 0.0, 0.0)) is not None
+
+
+def test_a_push_beyond_the_limits_stops_the_move_and_brakes_within_a_max(load):
+    # 40 N for 0.2 s late in the move: the trolley is knocked past 1.1 v_max
+    config = load('disturbance.kind=impulse', 'disturbance.window_start=6.5',
+                  'disturbance.window_end=6.7', 'disturbance.impulse_force=40')
+    run = simulate(config, make_controller('mpc', config))
+    assert run.stop_reason.startswith('supervisor: the speed')
+    stop = int(np.argmax(np.abs(run.state[:, 1]) > 1.1 * config.limits.v_max))
+    after_push = round(6.7 / config.timing.t_0)
+    commands = run.command[after_push:]
+    assert np.max(np.abs(commands)) <= config.limits.a_max
+    assert stop > 0 and abs(run.state[-1, 1]) < 1e-3                   # at rest at the end
+    unsupervised = simulate(config, make_controller('mpc', config), supervised=False)
+    assert unsupervised.stop_reason is None
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, ArithmeticError('division by zero'),
+                                 ValueError('no solution')])
+def test_a_failing_controller_hands_the_crane_to_the_safe_stop(config, bad):
+    move = Move(config, Failing(bad=bad))
+    state = (0.0, 0.2, 0.0, 0.0)
+    assert move.command(0, state).value == pytest.approx(0.1)
+    command = move.command(round(1.0 / config.timing.t_0), state)
+    assert move.stop_reason is not None and command.value == -config.limits.a_max
+    assert all(math.isfinite(x) for x in (command.value, command.accel, command.force))
+
+
+def test_a_goal_no_one_checked_is_not_a_failure(load):
+    move = Move(load('task.p_d=100'), make_controller('mpc', load('task.p_d=100')))
+    with pytest.raises(InfeasibleTaskError):
+        move.command(0, AT_REST)
+
+
+def test_a_stop_keeps_its_first_reason_and_a_blind_stop_brakes_by_its_own_commands(config):
+    move = Move(config, Failing(fail_at=100.0))
+    move.stop('stale estimate', 0.3, blind=True)
+    move.stop('a stop signal came', 0.0)
+    assert move.stop_reason == 'stale estimate'
+    speeds = [0.3]
+    for k in range(5):                    # the state handed in says nothing new: stale
+        speeds.append(speeds[-1] + move.command(k * 200, (0.0, 0.3, 0.0, 0.0)).accel * 0.1)
+    assert speeds[-1] == pytest.approx(0.3 - 5 * 0.1 * config.limits.a_max)
+
+
+def test_the_safe_stop_closed_on_the_state_ends_at_rest(config):
+    stop = SafeStop(config, 0.1, 0.05)
+    commands = [stop.command(0.0, (0.0, speed, 0.0, 0.0)) for speed in (0.05, 0.03)]
+    assert commands == [-config.limits.a_max] * 2 and not stop.at_rest
+    assert stop.command(0.0, (0.0, 0.01, 0.0, 0.0)) == pytest.approx(-0.1)   # 0 at its end
+    assert stop.at_rest
