@@ -1,40 +1,44 @@
-"""The controller node: one crane_core controller, chosen by ``controller_type``.
+"""The controller node: one crane_core controller, chosen by ``controller_type``, run as a Move.
 
 Subscribes ``estimate`` (sensor_msgs/JointState) and ``goal`` (trajectory_msgs/JointTrajectory:
 the last point's trolley position is the target p_d [m], its time_from_start the duration
 T [s]). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
 (geometry_msgs/WrenchStamped) every controller period, ``plan`` (JointTrajectory, the MPC's
-predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted, ERROR
-rejected with the reason) and solver health on ``/diagnostics``.
+predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted with the
+move's start, target, duration and alpha; ERROR rejected with the reason) and health on
+``/diagnostics``.
 
-A goal outside the limits, or one that cannot be reached in time, is rejected and the
-crane stays where it is. ``controller_type`` may change while no move runs; during a move
-the change is rejected with the reason. In ``lockstep`` mode a command is computed for each
-estimate stamped at a command instant; in ``realtime`` mode on a timer, and no estimate
-received for ``estimate_timeout`` (steady time) triggers a safe stop (decelerate within
-a_max, then hold) with an ERROR on ``/diagnostics``. Commands are always finite and within a_max.
+A goal the controller cannot do within the limits is rejected with the reason
+(``start_controller``) and the crane stays where it is. The move itself is a
+``crane_core.move.Move``: commands limited, the move stopped (braked to rest within a_max)
+when the crane leaves the limits or the controller fails. ``controller_type`` and ``alpha``
+may change while no move runs. In ``lockstep`` mode a command is computed for each estimate
+stamped at a command instant; in ``realtime`` mode on a timer, and no estimate received for
+``estimate_timeout`` (steady time) stops the move too. At SIGINT or SIGTERM the node brings
+the crane to rest before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
 """
 
-import math
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_core.config import ConfigError
-from crane_core.controller import command_pair, config_for_goal, InfeasibleTaskError, SafeStop
-from crane_core.registry import CONTROLLER_NAMES, make_controller
-from crane_ros.messages import (full_state, goal_of, JOINTS, LATCHED_QOS, NEWEST_QOS,
-                                RELIABLE_QOS, SampleClock)
-from crane_ros.runtime import (describe, load_crane_config, main_for, MeasuredParameters,
-                               steady_clock)
+from crane_core.controller import config_for_goal, InfeasibleTaskError
+from crane_core.move import Command, Move
+from crane_core.registry import CONTROLLER_NAMES, start_controller
+from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_of, JOINTS,
+                                LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS, SampleClock)
+from crane_ros.runtime import (CraneNode, describe, load_crane_config, main_for,
+                               MeasuredParameters, steady_clock)
+
+BRAKE_SETTLE_S = 2.0       # at a stop signal: the braking may take this long beyond v / a_max
 
 
-class ControllerNode(Node):
+class ControllerNode(CraneNode):
 
     def __init__(self):
         super().__init__('crane_controller')
@@ -56,16 +60,14 @@ class ControllerNode(Node):
                               f'must be one of {CONTROLLER_NAMES}, got {self.controller_type!r}')
         self.add_on_set_parameters_callback(self._check_parameters)
         self.clock = SampleClock(self.config.timing.t_0)
-        self.controller = None          # the running move's controller
-        self.move_start = 0             # sample of the move's t = 0
-        self.move_samples = 0
+        self.move: Move | None = None
+        self.parameters = MeasuredParameters(self.config)
         self.next_command = 0           # sample of the next command instant
-        self.samples_per_command = round(self.config.timing.t_c / self.config.timing.t_0)
         self.estimate: tuple[int, tuple, float] | None = None   # (sample, state, wall s)
         self.stale_ticks = 0            # realtime: ticks in a row with no recent estimate
-        self.stopping: SafeStop | None = None
         self.pending_goal: JointTrajectory | None = None
         self.last_command: tuple | None = None      # (sample, accel, force messages)
+        self.reported_stop: str | None = None
         self.dropped_inputs = 0
         self.deadline_misses = 0
         self.softened_periods = 0
@@ -87,8 +89,13 @@ class ControllerNode(Node):
 
     # -- parameters and goals --------------------------------------------------------------
     def _moving(self) -> bool:
-        return self.controller is not None and self.next_command - self.move_start \
-            < self.move_samples
+        """Whether a move runs: before its T, or braking and not yet at rest."""
+        move = self.move
+        if move is None:
+            return False
+        if move.stopping is not None:
+            return not move.stopping.at_rest
+        return self.next_command < move.end_sample
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
@@ -117,38 +124,32 @@ class ControllerNode(Node):
             target, duration = goal_of(message)
             config = config_for_goal(self.config, target, duration)
             sample, state, _ = self.estimate
-            controller = make_controller(self.controller_type, config, self.alpha)
-            if hasattr(controller, 'start'):
-                controller.start(state)          # plans now: an infeasible task fails here
+            controller = start_controller(self.controller_type, config, self.alpha, state)
         except (InfeasibleTaskError, ValueError, IndexError) as error:
-            self._goal_status(DiagnosticStatus.ERROR, f'goal rejected: {error}')
+            self.status_publisher.publish(DiagnosticStatus(
+                level=DiagnosticStatus.ERROR, name=self.get_name(),
+                message=f'goal rejected: {error}'))
             self.get_logger().error(f'goal rejected: {error}')
             return
-        self.controller, self.stopping = controller, None
-        self.samples_per_command = round(controller.period / config.timing.t_0)
-        self.parameters = MeasuredParameters(self.config)
         if self.mode == 'realtime':       # the move starts when its plan is ready (the sim
             # clock may not have reached this node yet, nor passed the estimate's stamp)
             sample = max(sample, self.clock.sample(self.get_clock().now().to_msg()))
-        self.move_start = self.next_command = sample
-        self.move_samples = round(config.task.T / config.timing.t_0)
-        self.goal_config = config
-        self._goal_status(DiagnosticStatus.OK, f'goal accepted: p_d = {config.task.p_d} m in '
-                          f'T = {config.task.T} s by {self.controller_type}', sample)
+        self.move = Move(config, controller, sample)
+        self.parameters = MeasuredParameters(self.config)
+        self.next_command = sample
+        self.reported_stop = None
+        self.status_publisher.publish(accepted_status(
+            self.get_name(), f'goal accepted: p_d = {config.task.p_d} m in T = '
+            f'{config.task.T} s by {self.controller_type}',
+            AcceptedMove(sample, config.task.p_d, config.task.T, self.alpha)))
         if self.mode == 'lockstep':
             self._command(sample, state, wall.perf_counter())
-
-    def _goal_status(self, level: bytes, text: str, start_sample: int | None = None) -> None:
-        values = [] if start_sample is None else [KeyValue(key='start_sample',
-                                                           value=str(start_sample))]
-        self.status_publisher.publish(DiagnosticStatus(level=level, name=self.get_name(),
-                                                       message=text, values=values))
 
     # -- commands --------------------------------------------------------------------------
     def _on_estimate(self, message: JointState) -> None:
         received = wall.perf_counter()
         state = full_state(message)
-        if state is None or not all(math.isfinite(x) for x in state):
+        if state is None:
             self.dropped_inputs += 1
             return
         sample = self.clock.sample(message.header.stamp)
@@ -157,7 +158,7 @@ class ControllerNode(Node):
             goal, self.pending_goal = self.pending_goal, None
             self._on_goal(goal)
             return
-        if self.mode == 'lockstep' and self.controller is not None:
+        if self.mode == 'lockstep' and self.move is not None:
             if sample == self.next_command:
                 self._command(sample, state, received)
             elif self.last_command is not None and sample == self.last_command[0]:
@@ -167,7 +168,7 @@ class ControllerNode(Node):
                 self.force_publisher.publish(self.last_command[2])
 
     def _on_timer(self) -> None:
-        if self.controller is None or self.estimate is None:
+        if self.move is None or self.estimate is None:
             return
         now = self.clock.sample(self.get_clock().now().to_msg())
         sample, state, received = self.estimate
@@ -176,10 +177,9 @@ class ControllerNode(Node):
         # estimates that queued meanwhile: silent at two ticks in a row.
         silent_s = wall.perf_counter() - received
         self.stale_ticks = self.stale_ticks + 1 if silent_s > self.estimate_timeout else 0
-        if self.stopping is None and self.stale_ticks >= 2:
-            self.stopping = SafeStop(self.config, state[1])
-            self.get_logger().error(f'stale estimate: safe stop, none received for '
-                                    f'{silent_s:.3f} s')
+        if self.stale_ticks >= 2:
+            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s', state[1],
+                           blind=True)
         started = wall.perf_counter()
         self._command(now, state, received)
         took = wall.perf_counter() - started
@@ -190,38 +190,52 @@ class ControllerNode(Node):
 
     def _command(self, sample: int, state, received: float) -> None:
         plant = self.parameters.step_at(sample)          # sim time, as the plant has it
-        if plant is not None and hasattr(self.controller, 'update_plant'):
-            self.controller.update_plant(plant)
-        controller = self.stopping or self.controller
-        time = (sample - self.move_start) * self.config.timing.t_0
-        try:
-            value = float(controller.command(time, state))
-            kind = controller.command_kind
-            accel, force = command_pair(kind, value, state, self.goal_config)
-        except (ArithmeticError, ValueError) as error:       # a failing controller stops
-            self.get_logger().error(f'{self.controller_type} failed ({error}): safe stop')
-            accel = force = math.nan
-        if not (math.isfinite(accel) and math.isfinite(force)):
-            self.stopping = SafeStop(self.config, state[1])
-            kind, value = 'acceleration', self.stopping.command(time, state)
-            accel, force = command_pair(kind, value, state, self.goal_config)
+        if plant is not None:
+            self.move.update_plant(plant)
+        command = self.move.command(sample, state)
+        if self.move.stop_reason != self.reported_stop:
+            self.reported_stop = self.move.stop_reason
+            self.get_logger().error(f'move stopped, braking to rest: {self.reported_stop}')
         stamp = self.clock.stamp(sample)
-        accel_message = AccelStamped()
-        accel_message.header.stamp = stamp
-        accel_message.accel.linear.x = accel
-        force_message = WrenchStamped()
-        force_message.header.stamp = stamp
-        force_message.wrench.force.x = force
-        self.accel_publisher.publish(accel_message)
-        self.force_publisher.publish(force_message)
-        self.last_command = (sample, accel_message, force_message)
+        self.last_command = (sample, *self._publish_command(stamp, command))
         self.latencies_ms.append(1e3 * (wall.perf_counter() - received))
-        self.next_command = sample + self.samples_per_command
+        self.next_command = sample + self.move.samples_per_command
         self._publish_plan(stamp)
         self._publish_step_health(stamp)
 
+    def _publish_command(self, stamp, command: Command) -> tuple:
+        accel_message = AccelStamped()
+        accel_message.header.stamp = stamp
+        accel_message.accel.linear.x = command.accel
+        force_message = WrenchStamped()
+        force_message.header.stamp = stamp
+        force_message.wrench.force.x = command.force
+        self.accel_publisher.publish(accel_message)
+        self.force_publisher.publish(force_message)
+        return accel_message, force_message
+
+    def before_exit(self, executor) -> None:
+        """Bring the crane to rest before the node goes, within a bounded time.
+
+        Without it the drive holds the last command until its own command timeout. The
+        move is stopped and the node spins until the braking has the trolley at rest; in
+        realtime a last zero command then keeps the drive from holding the braking one.
+        """
+        if self.move is None or self.estimate is None:
+            return
+        speed = self.estimate[1][1]
+        self.move.stop('a stop signal (SIGINT or SIGTERM) came', speed)
+        deadline = wall.monotonic() + abs(speed) / self.config.limits.a_max + BRAKE_SETTLE_S
+        while not self.move.stopping.at_rest and wall.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        if self.mode == 'realtime':
+            now = self.get_clock().now().to_msg()
+            self._publish_command(now, Command('acceleration', 0.0, 0.0, 0.0))
+        if not self.move.stopping.at_rest:
+            self.get_logger().error('exiting before the braking brought the crane to rest')
+
     def _publish_plan(self, stamp) -> None:
-        plan = getattr(self.controller, 'plan', None)
+        plan = self.move.controller.plan
         if plan is None or self.plan_publisher.get_subscription_count() == 0:
             return                                   # nobody listens: spare the period
         states, moves = plan
@@ -240,14 +254,14 @@ class ControllerNode(Node):
         self.plan_publisher.publish(message)
 
     def _publish_step_health(self, stamp) -> None:
-        reports = getattr(self.controller, 'reports', None)
-        report = reports[-1] if reports else None
+        reports = self.move.controller.reports
+        report = reports[-1] if reports and self.move.stopping is None else None
         if report is not None and report.softened:
             self.softened_periods += 1
-        level = DiagnosticStatus.ERROR if self.stopping else (
+        level = DiagnosticStatus.ERROR if self.move.stop_reason else (
             DiagnosticStatus.WARN if report is not None and report.softened
             else DiagnosticStatus.OK)
-        message = ('safe stop: stale estimate' if self.stopping
+        message = (f'safe stop: {self.move.stop_reason}' if self.move.stop_reason
                    else f'{self.controller_type} running')
         values = {'controller_type': self.controller_type,
                   'softened_periods': self.softened_periods,
@@ -260,7 +274,7 @@ class ControllerNode(Node):
         self._publish_health(stamp, level, message, values)
 
     def _report_health(self) -> None:
-        if self.controller is None:
+        if self.move is None:
             self._publish_health(self.clock.stamp(0), DiagnosticStatus.OK, 'idle',
                                  {'dropped_inputs': self.dropped_inputs})
 

@@ -17,16 +17,18 @@ otherwise with sensor-data QoS (best effort, REP 2003), as a real crane's would 
 from collections import deque
 
 from geometry_msgs.msg import AccelStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from crane_core.command_limits import acceleration_in_limits
 from crane_core.sensing import Measurement, StateEstimator
-from crane_ros.messages import (all_finite, EVERY_MEASUREMENT_QOS, full_state, joint_state,
-                                JOINTS, MEASUREMENT_QOS, RELIABLE_QOS, SampleClock)
-from crane_ros.runtime import describe, Health, load_crane_config, main_for, MeasuredParameters
+from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
+                                measured_positions, MEASUREMENT_QOS, RELIABLE_QOS,
+                                SampleClock)
+from crane_ros.runtime import (CraneNode, describe, Health, load_crane_config, main_for,
+                               MeasuredParameters)
 
 
-class EstimatorNode(Node):
+class EstimatorNode(CraneNode):
 
     def __init__(self):
         super().__init__('crane_estimator')
@@ -61,7 +63,7 @@ class EstimatorNode(Node):
 
     def _on_command(self, message: AccelStamped) -> None:
         accel = message.accel.linear.x
-        if not all_finite([accel]):
+        if not acceleration_in_limits(accel, self.config.limits):
             self.health.count('dropped_inputs')
             return
         sample = self.clock.sample(message.header.stamp)
@@ -76,20 +78,21 @@ class EstimatorNode(Node):
             return
         if sample <= self.last_sample:
             return
-        state = full_state(message)
-        if state is not None:                        # ideal sensing: the state itself
-            self.last_sample = sample
-            if all_finite(state):
-                p, v, theta, omega = state
-                self._publish(joint_state(self.clock, sample, (p, theta), (v, omega)))
-            else:
+        if message.velocity:                         # ideal sensing: the state itself
+            state = full_state(message)
+            if state is None:
                 self.health.count('dropped_inputs')
+                return
+            self.last_sample = sample
+            p, v, theta, omega = state
+            self._publish(joint_state(self.clock, sample, (p, theta), (v, omega)))
             return
-        if list(message.name) != JOINTS or len(message.position) != 2:
+        positions = measured_positions(message)
+        if positions is None:
             self.health.count('dropped_inputs')
             return
         self.last_sample = sample
-        self.waiting.append(Measurement(sample, *message.position))
+        self.waiting.append(Measurement(sample, *positions))
         self._process_waiting()
 
     def _process_waiting(self) -> None:

@@ -8,19 +8,26 @@ trolley (at p + l sin(theta)), and its rate omega [rad/s].
 Times are plant samples: a stamp is sample n at n t_0 of sim time, exactly, in nanoseconds.
 """
 
+import json
 import math
 import struct
 from typing import NamedTuple
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from sensor_msgs.msg import JointState
 
+from crane_core.plant import physical
+
 JOINTS = ['trolley', 'swing']
 
-# ground truth comes in bursts of one command period; a recorder must not lose any of it
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+# Ground truth, 5 s of it kept for readers that lag (the recorder on a busy machine). Keep
+# last, not keep all: a keep-all writer blocks on a reader whose history is full, and a reader
+# that dies (a recorder killed) would then stall the plant, and with it the crane.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000,
+                       reliability=ReliabilityPolicy.RELIABLE)
 # REP 2003: a sensor driver publishes reliably, so that a recorder or a lockstep estimator
 # can take every sample; a consumer that wants only the newest subscribes with sensor-data
 # QoS (best effort), which matches it. Five seconds at 200 Hz: a reader that lags a busy
@@ -78,12 +85,29 @@ def joint_state(clock: SampleClock, sample: int, positions, velocities=(), effor
 
 
 def full_state(message: JointState | RawJointState) -> tuple[float, float, float, float] | None:
-    """[p, v, theta, omega] of a JointState with both joints' positions and velocities."""
+    """[p, v, theta, omega] of a JointState with both joints' positions and velocities.
+
+    None if a joint or a value is missing, or the state cannot be a crane's (non-finite, or
+    beyond ``crane_core.plant.physical``): such a message is dropped and counted.
+    """
     if list(message.name) != JOINTS or len(message.position) != 2 or len(message.velocity) != 2:
         return None
     p, theta = message.position
     v, omega = message.velocity
-    return p, v, theta, omega
+    return (p, v, theta, omega) if physical((p, v, theta, omega)) else None
+
+
+def measured_positions(message: JointState) -> tuple[float, float] | None:
+    """(p [m], theta [rad]) of a ``measurements`` sample; NaN marks a lost reading.
+
+    None if a joint is missing or a value is neither NaN nor a crane's (inf, 1e308).
+    """
+    if list(message.name) != JOINTS or len(message.position) != 2:
+        return None
+    p, theta = message.position
+    if math.isnan(p) and math.isnan(theta):
+        return p, theta
+    return (p, theta) if physical((p, 0.0, theta, 0.0)) else None
 
 
 _CDR_ENDIAN = {b'\x00\x01': '<', b'\x00\x00': '>'}      # encapsulation: CDR_LE, CDR_BE
@@ -155,7 +179,7 @@ def ground_truth(data: bytes, clock: SampleClock):
         return None
     state = full_state(message)
     effort = message.effort[0] if message.effort else 0.0
-    if state is None or not all_finite((*state, effort)):
+    if state is None or not math.isfinite(effort):
         return None
     return clock.sample_at(message.stamp_ns), state, effort
 
@@ -178,3 +202,49 @@ def goal_of(message) -> tuple[float, float]:
         raise ValueError('the goal point has no position for the trolley joint')
     return (point.positions[index],
             point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec)
+
+
+class AcceptedMove(NamedTuple):
+    """A move as the controller announces it on ``goal/status`` when it accepts the goal."""
+
+    start_sample: int
+    target: float          # p_d [m]
+    duration: float        # T [s]
+    alpha: float           # the weight of J (27) the move is judged by
+
+
+def accepted_status(name: str, text: str, move: AcceptedMove) -> DiagnosticStatus:
+    """Return the OK ``goal/status`` of an accepted move, its figures as key-values."""
+    return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=text, values=[
+        KeyValue(key=key, value=repr(value)) for key, value in move._asdict().items()])
+
+
+def accepted_move(status: DiagnosticStatus) -> AcceptedMove | None:
+    """Return the move of an OK ``goal/status``; None for a rejection or a malformed status."""
+    values = {value.key: value.value for value in status.values}
+    if status.level != DiagnosticStatus.OK:
+        return None
+    try:
+        move = AcceptedMove(int(values['start_sample']), float(values['target']),
+                            float(values['duration']), float(values['alpha']))
+    except (KeyError, ValueError):
+        return None
+    return move if all_finite(move[1:]) else None
+
+
+def metrics_status(start_sample: int, metrics: dict) -> DiagnosticStatus:
+    """Return a move's metrics as the plant publishes them on ``move/metrics`` (JSON values)."""
+    values = [KeyValue(key='start_sample', value=str(start_sample))]
+    values += [KeyValue(key=key, value=json.dumps(value)) for key, value in metrics.items()]
+    return DiagnosticStatus(level=DiagnosticStatus.OK, name='move', message='complete',
+                            values=values)
+
+
+def metrics_of(status: DiagnosticStatus) -> tuple[int, dict] | None:
+    """Return (start_sample, metrics) of a ``move/metrics`` status; None if malformed."""
+    values = {value.key: value.value for value in status.values}
+    try:
+        start = int(values.pop('start_sample'))
+        return start, {key: json.loads(text) for key, text in values.items()}
+    except (KeyError, ValueError):
+        return None

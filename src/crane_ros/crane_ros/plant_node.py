@@ -2,37 +2,50 @@
 
 Publishes ``state`` (sensor_msgs/JointState, every plant sample t_0: positions, velocities,
 and as the trolley's effort the actuating force that acted over the interval *before* the
-sample), ``actuating_force`` and ``disturbance`` (geometry_msgs/WrenchStamped, force.x [N])
-and ``/clock`` every 10 ms of sim time. Takes ``cmd/accel`` (geometry_msgs/AccelStamped,
-accel.linear.x [m/s^2], through the drive) or ``cmd/force`` (geometry_msgs/WrenchStamped,
-force.x [N]), chosen by ``command_input``.
+sample), ``actuating_force`` and ``disturbance`` (geometry_msgs/WrenchStamped, force.x [N]),
+``/clock`` every 10 ms of sim time, and ``move/metrics`` (diagnostic_msgs/DiagnosticStatus)
+once per move: the move's metrics from every integration step, so that they never depend on
+a reader keeping up. The move is the one the controller announces on ``goal/status``. Takes
+``cmd/accel`` (geometry_msgs/AccelStamped, accel.linear.x [m/s^2], through the drive) or
+``cmd/force`` (geometry_msgs/WrenchStamped, force.x [N]), chosen by ``command_input``.
 
 ``mode: lockstep``: time stands at each command instant until the command stamped with it
 arrives, then the plant advances one command period: runs are deterministic and faster
 than real time. ``mode: realtime``: the plant keeps pace with a steady wall clock and holds
-the latest command; without a command for ``command_timeout`` it applies zero force.
+the latest command. Either way the drive watches its commands as a real one does: none for
+``command_timeout`` of sim time (realtime), or none at a command instant for
+``lockstep_command_timeout`` of wall time (lockstep: a dead controller), and it brakes the
+trolley to rest within a_max and holds it (``SimulatedCrane.quick_stop``).
+
+No reader can hold the plant back: ``state`` keeps the last samples for a reader that lags
+(STATE_QOS), and a reader that falls further behind, or dies, loses samples, not the crane.
 """
 
+from functools import partial
 import time as wall
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from crane_core.command_limits import acceleration_in_limits, force_in_limits
 from crane_core.config import ConfigError
+from crane_core.controller import config_for_goal, InfeasibleTaskError
+from crane_core.metrics import MoveMetrics
 from crane_core.simulation import SimulatedCrane
-from crane_ros.messages import (all_finite, joint_state, LATCHED_QOS, RELIABLE_QOS,
-                                SampleClock, STATE_QOS)
-from crane_ros.runtime import (describe, Health, load_crane_config, main_for, steady_clock,
-                               stop_requested)
+from crane_ros.messages import (accepted_move, joint_state, LATCHED_QOS,
+                                metrics_status, RELIABLE_QOS, SampleClock, STATE_QOS)
+from crane_ros.runtime import (CraneNode, describe, Health, load_crane_config, main_for,
+                               steady_clock)
 
 HEARTBEAT_S = 0.2
 CLOCK_PERIOD_S = 0.01      # /clock, actuating_force and disturbance: 100 Hz of sim time
+REST_SPEED = 1e-6          # a quick stop in lockstep runs until the trolley is this slow [m/s]
 
 
-class PlantNode(Node):
+class PlantNode(CraneNode):
 
     def __init__(self):
         super().__init__('crane_plant')
@@ -50,8 +63,12 @@ class PlantNode(Node):
                      read_only=True)).value
         self.command_timeout = self.declare_parameter(
             'command_timeout', 0.5,
-            describe('realtime: zero force after this long without a command [s]',
+            describe('realtime: no command for this long [s] and the drive brakes to rest',
                      0.001, 60.0)).value
+        self.lockstep_command_timeout = self.declare_parameter(
+            'lockstep_command_timeout', 5.0,
+            describe('lockstep: no command at an instant for this long [s of wall time] and '
+                     'the drive brakes to rest', 0.1, 600.0)).value
         for name, value, allowed in (('mode', self.mode, ('lockstep', 'realtime')),
                                      ('command_input', self.command_input,
                                       ('acceleration', 'force'))):
@@ -59,19 +76,28 @@ class PlantNode(Node):
                 raise ConfigError(self.get_name(), name,
                                   f'must be one of {allowed}, got {value!r}')
         self.add_on_set_parameters_callback(self._check_parameters)
+        # the drive refuses what no controller within the limits sends
+        self.accepts = (partial(acceleration_in_limits, limits=self.config.limits)
+                        if self.command_input == 'acceleration'
+                        else partial(force_in_limits, config=self.config))
         self.samples_per_command = round(command_period / timing.t_0)
         self.samples_per_clock = round(CLOCK_PERIOD_S / timing.t_0)
         self.clock = SampleClock(timing.t_0)
         self.crane = SimulatedCrane(self.config)
+        self.metrics = MoveMetrics()
+        self.metrics.add(self.crane.sample, self.crane.state, 0.0)      # at rest, no force yet
         self.health = Health(self, {'dropped_inputs': 0, 'command_timeouts': 0,
-                                    'state_publish_waits': 0, 'dropped_states': 0})
+                                    'dropped_states': 0})
         self.last_command_sample: int | None = None
+        self.waiting_since = wall.monotonic()       # lockstep: at this command instant
         self.state_publisher = self.create_publisher(JointState, 'state', STATE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'actuating_force',
                                                      RELIABLE_QOS)
         self.disturbance_publisher = self.create_publisher(WrenchStamped, 'disturbance',
                                                            RELIABLE_QOS)
         self.clock_publisher = self.create_publisher(Clock, '/clock', LATCHED_QOS)
+        self.metrics_publisher = self.create_publisher(DiagnosticStatus, 'move/metrics',
+                                                       LATCHED_QOS)
         if self.command_input == 'acceleration':
             self.create_subscription(AccelStamped, 'cmd/accel',
                                      lambda m: self._on_command(m, m.accel.linear.x),
@@ -80,10 +106,12 @@ class PlantNode(Node):
             self.create_subscription(WrenchStamped, 'cmd/force',
                                      lambda m: self._on_command(m, m.wrench.force.x),
                                      RELIABLE_QOS)
+        self.create_subscription(DiagnosticStatus, 'goal/status', self._on_goal_status,
+                                 LATCHED_QOS)
         self.last_force, self.last_disturbance = 0.0, 0.0
         self._publish_sample()
         if self.mode == 'lockstep':
-            self.create_timer(HEARTBEAT_S, self._publish_sample, clock=steady_clock())
+            self.create_timer(HEARTBEAT_S, self._heartbeat, clock=steady_clock())
         else:
             self.started = wall.monotonic()
             self.create_timer(self.config.sensing.period, self._keep_pace,
@@ -96,10 +124,22 @@ class PlantNode(Node):
                                            reason=f'{parameter.name} is fixed at start')
         return SetParametersResult(successful=True)
 
+    def _on_goal_status(self, status: DiagnosticStatus) -> None:
+        move = accepted_move(status)
+        if move is None:
+            return
+        try:
+            config = config_for_goal(self.config, move.target, move.duration)
+        except InfeasibleTaskError as error:
+            self.get_logger().error(f'no metrics for the accepted move: {error}')
+            return
+        self.metrics.start(move.start_sample, config, move.alpha)
+
     def _on_command(self, message, value: float) -> None:
-        if not all_finite([value]):
+        if not self.accepts(value):
             self.health.count('dropped_inputs')
-            self.get_logger().warn('dropped a non-finite command', throttle_duration_sec=5.0)
+            self.get_logger().warn(f'dropped a command beyond the limits: {value!r}',
+                                   throttle_duration_sec=5.0)
             return
         sample = self.clock.sample(message.header.stamp)
         if self.mode == 'lockstep':
@@ -108,31 +148,58 @@ class PlantNode(Node):
             self.crane.set_command(self.command_input, value)
             self.last_command_sample = sample
             self._advance(self.samples_per_command)
+            self.waiting_since = wall.monotonic()
         else:
             self.crane.set_command(self.command_input, value)
             self.last_command_sample = self.crane.sample
 
+    def _heartbeat(self) -> None:
+        """Lockstep: say the waiting sample again, and brake if its command never comes."""
+        self._publish_sample()
+        waited = wall.monotonic() - self.waiting_since
+        if (self.last_command_sample is None or self.crane.braking
+                or waited < self.lockstep_command_timeout):
+            return
+        self._command_timeout(f'no command for {waited:.1f} s at sample {self.crane.sample}')
+        speed = abs(self.crane.state[1])
+        periods = int(speed / self.config.limits.a_max / self.config.timing.t_c) + 2
+        while abs(self.crane.state[1]) > REST_SPEED and periods > 0:
+            self._advance(self.samples_per_command)
+            periods -= 1
+
     def _keep_pace(self) -> None:
         target = int((wall.monotonic() - self.started) / self.config.timing.t_0)
-        timeout = round(self.command_timeout / self.config.timing.t_0)
-        if (self.last_command_sample is not None and self.crane.command != 0.0
-                and self.crane.sample - self.last_command_sample > timeout):
-            self.get_logger().error('no command for command_timeout: zero actuating force')
-            self.crane.set_command('force', 0.0)
-            self.health.count('command_timeouts')
         self._advance(max(0, target - self.crane.sample))
 
+    def _command_timeout(self, reason: str) -> None:
+        self.get_logger().error(f'{reason}: the drive brakes to rest within a_max')
+        self.crane.quick_stop()
+        self.health.count('command_timeouts')
+
     def _advance(self, samples: int) -> None:
+        realtime = self.mode == 'realtime' and self.last_command_sample is not None
+        if realtime:
+            deadline = self.last_command_sample + round(self.command_timeout
+                                                        / self.config.timing.t_0)
         for _ in range(samples):
+            if realtime and not self.crane.braking and self.crane.sample > deadline:
+                self._command_timeout(f'no command for {self.command_timeout} s')
             self.crane.parameter_step()
             acted = self.crane.step()
             self.last_force, self.last_disturbance = acted.force, acted.disturbance
+            metrics = self.metrics.add(self.crane.sample, self.crane.state, acted.force)
+            if metrics is not None:
+                self.metrics_publisher.publish(metrics_status(self.metrics.start_sample,
+                                                              metrics))
             self._publish_sample()
 
     def _publish_sample(self) -> None:
         sample, (p, v, theta, omega) = self.crane.sample, self.crane.state
-        self._publish_state(joint_state(self.clock, sample, (p, theta), (v, omega),
-                                        (self.last_force, 0.0)))
+        try:
+            self.state_publisher.publish(joint_state(self.clock, sample, (p, theta),
+                                                     (v, omega), (self.last_force, 0.0)))
+        except RuntimeError:            # rclpy's RCLError: the middleware could not take it
+            self.health.count('dropped_states')
         if sample % self.samples_per_clock == 0:
             stamp = self.clock.stamp(sample)
             self.clock_publisher.publish(Clock(clock=stamp))
@@ -142,26 +209,6 @@ class PlantNode(Node):
                 wrench.header.stamp = stamp
                 wrench.wrench.force.x = value
                 publisher.publish(wrench)
-
-    def _publish_state(self, message: JointState) -> None:
-        """Publish a ground-truth sample to its reliable keep-all readers.
-
-        A write fails when a reader has fallen so far behind that its history is full (after
-        Fast DDS's max_blocking_time, 100 ms). In lockstep the plant waits for the reader,
-        since every sample must reach the record, until a stop signal comes (the reader may
-        never catch up); in realtime it drops and counts the sample.
-        """
-        while True:
-            try:
-                self.state_publisher.publish(message)
-                return
-            except RuntimeError:                    # rclpy's RCLError: cannot publish data
-                if self.mode != 'lockstep' or stop_requested():
-                    self.health.count('dropped_states')
-                    return
-                self.get_logger().warn('a state reader is behind: waiting for it',
-                                       throttle_duration_sec=5.0)
-                self.health.count('state_publish_waits')
 
 
 def main() -> None:

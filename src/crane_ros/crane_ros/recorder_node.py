@@ -11,8 +11,8 @@ What was received reaches the file every ``flush_period`` (a chunk written and f
 crash loses at most that; on SIGINT or SIGTERM the bag is finished (summary, indexes,
 metadata.yaml). A write that fails (full disk, unwritable directory) is reported as an ERROR
 on ``/diagnostics`` and the recorder carries on counting what it drops: the control loop
-never waits for it. From the ground truth (``state``) it computes each move's metrics and
-writes them to ``metrics.json`` in the bag directory.
+never waits for it. Each move's metrics, which the plant publishes on ``move/metrics``, go
+into ``metrics.json`` in the bag directory too.
 """
 
 import json
@@ -29,17 +29,12 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from trajectory_msgs.msg import JointTrajectory
 
 from crane_bag.metadata import BagError
 from crane_bag.writer import BagWriter, COMPRESSIONS
 from crane_core.config import ConfigError
-from crane_core.controller import config_for_goal, InfeasibleTaskError
-from crane_core.metrics import MoveMetrics
-from crane_core.simulation import LostSamplesError
-from crane_ros.messages import goal_of, ground_truth, RELIABLE_QOS, SampleClock
-from crane_ros.runtime import (describe, load_crane_config, SPIN_TIMEOUT_S, steady_clock,
-                               stop_on_signals)
+from crane_ros.messages import metrics_of, RELIABLE_QOS
+from crane_ros.runtime import describe, SPIN_TIMEOUT_S, steady_clock, stop_on_signals
 from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
                               recording_qos)
 
@@ -54,7 +49,6 @@ class RecorderNode(Node):
 
     def __init__(self):
         super().__init__('crane_recorder')
-        self.config = load_crane_config(self)
         strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
                                       description='topics to record (relative or absolute)')
         names = self.declare_parameter('topics', RECORDED_BY_DEFAULT, strings).value
@@ -86,12 +80,7 @@ class RecorderNode(Node):
         self.topics = {self.resolve_topic_name(name): None for name in names}
         self.received = self.dropped = 0
         self.error = ''
-        self.clock = SampleClock(self.config.timing.t_0)
-        self.metrics = MoveMetrics(self.config.mpc.alpha, fill_gaps=run_info['mode'] != 'lockstep')
-        self.goal = None
-        self.state_topic = self.resolve_topic_name('state')
-        self.goal_topic = self.resolve_topic_name('goal')
-        self.status_topic = self.resolve_topic_name('goal/status')
+        self.metrics_topic = self.resolve_topic_name('move/metrics')
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
         self.writer: BagWriter | None = None
         self.waiting_for: list[str] = list(self.topics)
@@ -109,11 +98,7 @@ class RecorderNode(Node):
 
     # -- subscriptions ---------------------------------------------------------------------
     def _discover(self) -> None:
-        """Subscribe each topic once its publishers are seen; report what is still unmatched.
-
-        The ground truth counts as unmatched until its first sample is in: a move's metrics
-        need the sample it starts from.
-        """
+        """Subscribe each topic once its publishers are seen; report what is still unmatched."""
         for topic, subscription in self.topics.items():
             if subscription is not None:
                 continue
@@ -132,8 +117,7 @@ class RecorderNode(Node):
             except (BagError, ValueError) as error:
                 self.get_logger().error(f'cannot record {topic}: {error}')
                 self.topics[topic] = False          # not retried
-        waiting = [t for t, s in self.topics.items() if not s or s.get_publisher_count() == 0
-                   or (t == self.state_topic and not self.metrics.samples)]   # a move's start
+        waiting = [t for t, s in self.topics.items() if not s or s.get_publisher_count() == 0]
         if waiting != self.waiting_for:
             self.waiting_for = waiting
             self._report()
@@ -142,12 +126,8 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         received_ns = wall.time_ns()
         self.received += 1
-        if topic == self.state_topic:
-            self._on_state(data)
-        elif topic == self.goal_topic:
-            self.goal = deserialize_message(data, JointTrajectory)
-        elif topic == self.status_topic:
-            self._on_goal_status(data)
+        if topic == self.metrics_topic:
+            self._write_metrics(data)
         if self.writer is None:
             self.dropped += 1
             return
@@ -156,36 +136,13 @@ class RecorderNode(Node):
         except BagError as error:
             self._fail(error)
 
-    def _on_state(self, data: bytes) -> None:
-        truth = ground_truth(data, self.clock)
-        if truth is None:
-            return
-        try:
-            metrics = self.metrics.add(*truth)
-        except LostSamplesError as error:
-            self.get_logger().error(f'no metrics.json for this move: {error}')
-            return
-        if metrics is not None:
-            self._write_metrics(metrics)
-
-    def _on_goal_status(self, data: bytes) -> None:
-        status = deserialize_message(data, DiagnosticStatus)
-        values = {value.key: value.value for value in status.values}
-        if status.level != DiagnosticStatus.OK or 'start_sample' not in values \
-                or self.goal is None:
-            return
-        try:
-            config = config_for_goal(self.config, *goal_of(self.goal))
-        except (InfeasibleTaskError, ValueError):
-            return                                   # the controller accepted it: not here
-        self.metrics.start(int(values['start_sample']), config)
-
-    def _write_metrics(self, metrics: dict) -> None:
-        if not self.directory.is_dir():
-            return                                     # the bag failed: reported already
+    def _write_metrics(self, data: bytes) -> None:
+        move = metrics_of(deserialize_message(data, DiagnosticStatus))
+        if move is None or not self.directory.is_dir():
+            return                          # malformed, or the bag failed: reported already
         path = self.directory / 'metrics.json'
         try:
-            path.write_text(json.dumps(metrics, indent=2) + '\n')
+            path.write_text(json.dumps(move[1], indent=2) + '\n')
         except OSError as error:
             self._fail(BagError(f'cannot write {path}: {error.strerror}'))
 

@@ -23,6 +23,13 @@ DELIVERY_WAIT_S = 3.0      # at a stop: how long the readers may take to acknowl
 _STOP = threading.Event()  # set by SIGINT and SIGTERM once stop_on_signals has run
 
 
+class CraneNode(Node):
+    """A node of the crane's graph: what it must do at a stop signal, before it goes."""
+
+    def before_exit(self, executor) -> None:
+        """Finish what must not be cut off (spinning ``executor`` if it needs callbacks)."""
+
+
 def steady_clock() -> Clock:
     """Return a steady wall clock, for timers that pace or watch whatever the node's clock."""
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -152,6 +159,7 @@ def main_for(node_class) -> None:
         executor.add_node(node)
         while not stop.is_set():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        node.before_exit(executor)
         deliver_published(node)
     except ConfigError as error:
         print(f'{node_class.__name__}: {error}', file=sys.stderr)

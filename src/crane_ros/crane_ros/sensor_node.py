@@ -9,17 +9,16 @@ a real crane this node is not run: the encoder and the swing sensor publish ``me
 themselves.
 """
 
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from crane_core.sensing import SensorModel
-from crane_ros.messages import (all_finite, EVERY_MEASUREMENT_QOS, full_state, joint_state,
+from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 SampleClock, stamp_ns, STATE_QOS)
-from crane_ros.runtime import Health, load_crane_config, main_for
+from crane_ros.runtime import CraneNode, Health, load_crane_config, main_for
 
 
-class SensorNode(Node):
+class SensorNode(CraneNode):
 
     def __init__(self):
         super().__init__('crane_sensors')
@@ -56,7 +55,7 @@ class SensorNode(Node):
         if sample < self.last_sample:
             return
         state = full_state(message)
-        if state is None or not all_finite(state):
+        if state is None:
             self.health.count('dropped_inputs')
             self.get_logger().warn('dropped a malformed or non-finite state sample',
                                    throttle_duration_sec=5.0)
