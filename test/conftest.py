@@ -1,17 +1,22 @@
-"""Graph tests' shared parts: a private ROS domain per graph, the config, a short move."""
+"""Graph tests' shared parts: a free ROS domain per graph, the config, a short move.
 
-import itertools
+Each graph claims a free domain itself (``claim_domain``: a lock per domain), so the tests
+ignore a ROS_DOMAIN_ID of the shell: with it, every graph of the session would ask for the
+same domain. The tests of a user-set domain set it for the process they start.
+"""
+
 import os
 from pathlib import Path
 
 import pytest
 
+from crane_bringup.domain import claim_domain
 from crane_bringup.orchestrate import Graph, RunOptions
 from crane_core.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
-DOMAINS = itertools.count(10 + os.getpid() % 40)
+os.environ.pop('ROS_DOMAIN_ID', None)
 
 
 @pytest.fixture
@@ -30,12 +35,14 @@ def graph(tmp_path):
                              list(overrides))
         options = RunOptions(config_file=CONFIG / 'crane.yaml', scenario_file=scenario_file,
                              overrides=list(overrides), controller=controller, mode=mode,
-                             out=out, domain_id=next(DOMAINS), bag=bag, namespace=namespace)
+                             out=out, bag=bag, namespace=namespace)
         return config, Graph(options, config, nodes_yaml)
     return build
 
 
 @pytest.fixture
 def domain_id():
-    """Return a ROS_DOMAIN_ID no other graph of this test run uses."""
-    return next(DOMAINS)
+    """Return a ROS_DOMAIN_ID that no other graph uses while the test runs."""
+    claim = claim_domain()
+    yield claim.domain_id
+    claim.release()

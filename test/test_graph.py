@@ -12,11 +12,11 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from crane_bringup.orchestrate import GraphError, STOP_WAIT_S
+from crane_bringup.orchestrate import GraphError
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
-from crane_ros.messages import EVERY_MEASUREMENT_QOS, MEASUREMENT_QOS, RELIABLE_QOS, STATE_QOS
+from crane_ros.messages import EVERY_MEASUREMENT_QOS, MEASUREMENT_QOS, RELIABLE_QOS
 
 
 def side_node(monitor):
@@ -76,49 +76,6 @@ def test_stopping_in_the_middle_of_a_move_stops_every_node_cleanly(graph, short_
         running.monitor.wait_sample(start + 1000, 60.0, running.check_alive)   # 0.5 s in
     assert running.unclean_exits() == {}
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
-
-
-def stall_the_plant(running, config):
-    """Start the move with a ``state`` reader that is never spun, until the plant waits.
-
-    Its history fills, and the lockstep plant must wait for it. Return the side node, its
-    executor, the stalled subscription and the move's first sample.
-    """
-    running.wait_connected()
-    monitor = running.monitor
-    node, executor = side_node(monitor)
-    stalled = node.create_subscription(JointState, 'state', lambda _: None, STATE_QOS)
-    assert monitor.wait_for(lambda: stalled.get_publisher_count() >= 1, 10.0)
-    start = running.send_goal(config.task.p_d, config.task.T)
-    assert monitor.wait_for(lambda: monitor.counter('state_publish_waits') > 0, 60.0)
-    return node, executor, stalled, start
-
-
-def test_a_state_reader_that_falls_behind_makes_the_lockstep_plant_wait(graph):
-    config, running = graph()
-    with running:
-        node, executor, stalled, start = stall_the_plant(running, config)
-        monitor = running.monitor
-        waited_at = monitor.latest_sample
-        node.destroy_subscription(stalled)
-        executor.shutdown()
-        node.destroy_node()
-        end = waited_at + round(1.0 / config.timing.t_0)
-        monitor.wait_sample(end, 60.0, running.check_alive)
-        assert all(sample in monitor.samples for sample in range(start, end + 1))
-        assert monitor.counter('dropped_states') == 0
-
-
-def test_a_plant_waiting_for_a_stalled_state_reader_still_stops_at_sigint(graph):
-    config, running = graph()
-    with running:
-        node, executor, _, _ = stall_the_plant(running, config)
-        plant = running.processes.running['plant_node']
-        plant.send_signal(signal.SIGINT)            # the reader is still stalled
-        # exit 0 before ./crane run would escalate to SIGTERM
-        assert plant.wait(STOP_WAIT_S) == 0, running.processes.log_tail('plant_node')
-        executor.shutdown()
-        node.destroy_node()
 
 
 def test_goal_out_of_reach_is_rejected_and_the_crane_stays(graph):
@@ -227,9 +184,9 @@ def test_watchdogs_stop_the_crane(graph):
         controller = running.processes.running['controller_node']
         controller.send_signal(signal.SIGSTOP)                # commands stop coming
         try:
-            def zero_force():                             # the plant's effort is F_a
-                latest = monitor.samples.get(monitor.latest_sample)
-                return monitor.counter('command_timeouts') > 0 and latest and latest[1] == 0.0
-            assert monitor.wait_for(zero_force, 10.0)
+            def braked_to_rest():                         # the drive's own quick stop
+                return (monitor.counter('command_timeouts') > 0
+                        and abs(monitor.latest_state()[1]) <= 1e-3)
+            assert monitor.wait_for(braked_to_rest, 10.0)
         finally:
             controller.send_signal(signal.SIGCONT)

@@ -37,7 +37,7 @@ GRAPH_TOPICS = {'/state', '/actuating_force', '/disturbance', '/measurements', '
 
 
 def test_a_recorded_run_opens_with_rosbags_and_reruns_to_the_same_commands(
-        graph, short_move, tmp_path, domain_id):
+        graph, short_move, tmp_path):
     bag = tmp_path / 'bag'
     config, running = graph(*short_move, bag=bag, out=tmp_path / 'run')
     clock = SampleClock(config.timing.t_0)
@@ -61,24 +61,23 @@ def test_a_recorded_run_opens_with_rosbags_and_reruns_to_the_same_commands(
     recorded = json.loads((bag / 'metrics.json').read_text())
     for key in METRIC_KEYS:
         assert recorded[key] == pytest.approx(metrics[key], abs=1e-12), key
-    same = rerun(Bag(bag), None, [], tmp_path / 'rerun', domain_id)
+    same = rerun(Bag(bag), None, [], tmp_path / 'rerun')
     instants = {clock.sample(deserialize_message(m.data, AccelStamped).header.stamp)
                 for m in Bag(bag).messages(['/cmd/accel'])}          # some said twice
     assert not same.missing and same.beyond_the_bag <= 1          # the sensor stopped first
     assert same.compared + same.beyond_the_bag == len(instants)
     assert same.within(1e-9) and same.lost_from is None
-    changed = rerun(Bag(bag), None, ['mpc.alpha=1'], tmp_path / 'rerun_alpha', domain_id)
+    changed = rerun(Bag(bag), None, ['mpc.alpha=1'], tmp_path / 'rerun_alpha')
     assert changed.compared == same.compared
     assert changed.max_accel_difference > 1e-3 and not changed.within(1e-9)
     # a recording that lost a measurement re-runs up to it, and says so
     lossy, lost = lossy_copy(Bag(bag), tmp_path / 'lossy', '/measurements')
-    short = rerun(Bag(lossy), None, [], tmp_path / 'rerun_lossy', domain_id)
+    short = rerun(Bag(lossy), None, [], tmp_path / 'rerun_lossy')
     assert short.lost_from == clock.sample(deserialize_message(lost, JointState).header.stamp)
     assert 0 < short.compared < same.compared and short.within(1e-9)
 
 
-def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_move, tmp_path,
-                                                                domain_id):
+def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_move, tmp_path):
     bag = tmp_path / 'bag'
     _, running = graph(*short_move, bag=bag, out=tmp_path / 'run', namespace='/crane1')
     with running:
@@ -93,7 +92,7 @@ def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_mov
     table = report([bag], tmp_path / 'report')
     assert f'| {tmp_path.name} | mpc | lockstep | {metrics["final_position_m"]:.4g} |' in table
     # the re-run's fresh nodes take the bag's crane topics, whatever their namespace
-    same = rerun(Bag(bag), None, [], tmp_path / 'rerun', domain_id)
+    same = rerun(Bag(bag), None, [], tmp_path / 'rerun')
     assert same.compared > 0 and same.within(1e-9)
 
 

@@ -10,12 +10,13 @@ import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import sys
 
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.controller import InfeasibleTaskError
 from crane_core.metrics import compute_metrics
-from crane_core.registry import CONTROLLER_NAMES, make_controller
+from crane_core.registry import CONTROLLER_NAMES, start_controller
 from crane_core.simulation import simulate, Trajectory
 
 
@@ -91,7 +92,7 @@ def write_trajectory_csv(path: Path, trajectory: Trajectory) -> None:
 
 def run_batch(args: argparse.Namespace) -> int:
     config = load(args.scenario, with_alpha(args))
-    controller = make_controller(args.controller, config)
+    controller = start_controller(args.controller, config, None, (0.0, 0.0, 0.0, 0.0))
     trajectory = simulate(config, controller)
     alpha = config.mpc.alpha
     metrics = compute_metrics(trajectory, config, alpha)
@@ -104,13 +105,16 @@ def run_batch(args: argparse.Namespace) -> int:
           f'batch closed loop over [0, T = {config.task.T:g} s] and a '
           f'{config.metrics.hold_window:g} s hold:')
     print(format_metrics(metrics))
-    if hasattr(controller, 'reports'):
+    if controller.reports:
         summary = solver_summary(controller.reports)
         (out / 'solver.json').write_text(json.dumps(summary, indent=2) + '\n')
         written.append(out / 'solver.json')
         print(f'OSQP per period: median {summary["median_solve_ms"]:.3f} ms, max '
               f'{summary["max_solve_ms"]:.3f} ms, {len(summary["softened_periods"])} softened')
     print('wrote ' + ', '.join(str(path) for path in written))
+    if trajectory.stop_reason is not None:
+        print(f'crane: the move was stopped: {trajectory.stop_reason}', file=sys.stderr)
+        return 1
     return 0
 
 
@@ -186,9 +190,7 @@ def run_graph(args: argparse.Namespace) -> int:
     from crane_bringup import orchestrate
     namespace = valid_namespace(args.namespace)
     config = load(args.scenario, with_alpha(args))
-    controller = make_controller(args.controller, config)
-    if hasattr(controller, 'start'):
-        controller.start((0.0, 0.0, 0.0, 0.0))          # an infeasible task stops here
+    start_controller(args.controller, config, None, (0.0, 0.0, 0.0, 0.0))  # the goal check
     out = Path(args.out)
     bag = None if args.no_bag else Path(args.bag) if args.bag else out / 'bag'
     if bag is not None and bag.exists():
@@ -200,18 +202,28 @@ def run_graph(args: argparse.Namespace) -> int:
         scenario_file=scenario_path(args.scenario) if args.scenario else None,
         overrides=with_alpha(args), controller=args.controller, mode=args.mode,
         out=out, bag=bag, namespace=namespace)
-    print(f'{args.controller} on {args.scenario or "crane.yaml"} through the node graph '
-          f'({args.mode}, ROS_DOMAIN_ID={options.domain_id}):')
     try:
-        with orchestrate.Graph(options, config, config_dir() / 'nodes.yaml') as graph:
+        graph = orchestrate.Graph(options, config, config_dir() / 'nodes.yaml')
+    except orchestrate.GraphError as error:
+        print(f'crane: {error}', file=sys.stderr)
+        return 1
+    print(f'{args.controller} on {args.scenario or "crane.yaml"} through the node graph '
+          f'({args.mode}, ROS_DOMAIN_ID={options.domain_id}):', flush=True)
+    previous = signal.signal(signal.SIGTERM, _interrupt)   # as Ctrl-C: the crane stops first
+    try:
+        with graph:
             graph.wait_connected()
             metrics, trajectory = graph.run_move()
-    except orchestrate.GraphError as error:
-        print(f'crane: the run failed: {error}', file=sys.stderr)
-        print(f'node logs: {options.out / "logs"}', file=sys.stderr)
-        return 1
+    except (orchestrate.GraphError, KeyboardInterrupt) as error:
+        interrupted = isinstance(error, KeyboardInterrupt)
+        reason = 'interrupted (Ctrl-C or SIGTERM)' if interrupted else str(error)
+        print(f'crane: the run failed: {reason}', file=sys.stderr)
+        report_unfinished(graph, reason, bag)
+        return 130 if interrupted else 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     for name, exit_text in graph.unclean_exits().items():
-        print(f'crane: warning: {name} did not stop cleanly, {exit_text}', file=sys.stderr)
+        print(f'crane: warning: {name} did not stop cleanly: {exit_text}', file=sys.stderr)
     (options.out / 'metrics.json').write_text(json.dumps(metrics, indent=2) + '\n')
     write_trajectory_csv(options.out / 'trajectory.csv', trajectory)
     print(format_metrics(metrics))
@@ -219,6 +231,28 @@ def run_graph(args: argparse.Namespace) -> int:
           f'ground truth); node logs in {options.out / "logs"}')
     recording = bag is None or report_bag(bag, graph.recording_problem())
     return 0 if metrics['arrival_time_s'] is not None and recording else 1
+
+
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
+def report_unfinished(graph, reason: str, bag: Path | None) -> None:
+    """Say how a run that failed left the crane, and write what it measured of the move."""
+    out = graph.options.out
+    if graph.rest is not None:
+        print(f'crane: the crane was {graph.rest}', file=sys.stderr)
+    partial = graph.partial_move()
+    if partial is not None:
+        metrics, trajectory = partial
+        metrics['stopped_by'] = reason
+        (out / 'metrics.json').write_text(json.dumps(metrics, indent=2) + '\n')
+        write_trajectory_csv(out / 'trajectory.csv', trajectory)
+        print(f'crane: wrote what was measured of the move, {metrics["ended_at_s"]:.4g} s of '
+              f'it: {out / "metrics.json"} and {out / "trajectory.csv"}', file=sys.stderr)
+    print(f'crane: node logs: {out / "logs"}', file=sys.stderr)
+    if bag is not None:
+        report_bag(bag, graph.recording_problem())
 
 
 def report_bag(bag: Path, problem: str | None) -> bool:
@@ -230,8 +264,7 @@ def report_bag(bag: Path, problem: str | None) -> bool:
     except BagError as error:
         problem = problem or str(error)
     if problem:
-        print(f'crane: the recording failed (the run itself did not): {problem}',
-              file=sys.stderr)
+        print(f'crane: the recording failed: {problem}', file=sys.stderr)
         return False
     print(f'recorded {bag}: {information["message_count"]} messages on '
           f'{len(information["topics_with_message_count"])} topics (./crane bag info {bag})')
@@ -263,14 +296,13 @@ def run_replay(args: argparse.Namespace) -> int:
     from crane_bringup import orchestrate, replay
     bag = Bag(Path(args.bag))
     if args.rerun:
-        domain_id = orchestrate.private_domain_id()
         try:
-            result = replay.rerun(bag, args.controller, args.set, Path(args.out), domain_id)
+            result = replay.rerun(bag, args.controller, args.set, Path(args.out))
         except orchestrate.GraphError as error:
             print(f'crane: the re-run failed: {error}', file=sys.stderr)
             return 1
         print(f'{bag.path} re-run through a fresh estimator and controller '
-              f'(ROS_DOMAIN_ID={domain_id}; logs in {Path(args.out) / "logs"}):')
+              f'(ROS_DOMAIN_ID={result.domain_id}; logs in {Path(args.out) / "logs"}):')
         print(f'  command instants compared  {result.compared}')
         print(f'  max |accel difference|     {result.max_accel_difference:.3g} m/s^2')
         print(f'  max |force difference|     {result.max_force_difference:.3g} N')

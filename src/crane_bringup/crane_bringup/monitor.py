@@ -1,5 +1,6 @@
 """The orchestrator's own node: graph readiness, the goal, and the ground-truth record."""
 
+from collections import Counter
 import sys
 import threading
 import time as wall
@@ -11,13 +12,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from crane_bringup.errors import GraphError
 from crane_core.config import CraneConfig
-from crane_ros.messages import ground_truth, LATCHED_QOS, RELIABLE_QOS, SampleClock, STATE_QOS
+from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
+                                SampleClock, STATE_QOS)
 
 # topic -> (publishers, subscribers) a run needs, this monitor's own included
 EXPECTED = {
     'state': (1, 2), 'measurements': (1, 1), 'estimate': (1, 2), 'cmd/accel': (1, 1),
-    'goal': (1, 1),
+    'goal': (1, 1), 'move/metrics': (1, 1),
 }
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 
@@ -103,6 +106,7 @@ class Monitor(SpunNode):
         self.latest_sample = -1
         self.estimates = 0
         self.goal_status: DiagnosticStatus | None = None
+        self.move_metrics: dict[int, dict] = {}        # start sample -> the plant's metrics
         self.health: dict[str, dict[str, str]] = {}
         self.statuses: list[tuple[str, bytes, str]] = []
         self.latencies_ms: list[float] = []
@@ -113,6 +117,8 @@ class Monitor(SpunNode):
                                       LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       RELIABLE_QOS)
+        self.node.create_subscription(DiagnosticStatus, 'move/metrics', self._on_metrics,
+                                      LATCHED_QOS)
         self.goal_publisher = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
         self._start()
 
@@ -135,6 +141,12 @@ class Monitor(SpunNode):
         self.goal_status = message
         self._notify()
 
+    def _on_metrics(self, message: DiagnosticStatus) -> None:
+        move = metrics_of(message)
+        if move is not None:
+            self.move_metrics[move[0]] = move[1]
+            self._notify()
+
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         self._notify()
         for status in message.status:
@@ -149,6 +161,13 @@ class Monitor(SpunNode):
         errors = [text for name, level, text in self.statuses
                   if name == node_name and level == DiagnosticStatus.ERROR]
         return errors[-1] if errors else None
+
+    def foreign_nodes(self) -> list[str]:
+        """Name the nodes on the domain that are not this graph's: another program's, or a
+        second crane's (a crane node name seen twice in one namespace)."""
+        seen = Counter(self.node.get_node_names_and_namespaces())
+        return sorted(f'{namespace.rstrip("/")}/{name}' for (name, namespace), count
+                      in seen.items() if not name.startswith('crane_') or count > 1)
 
     def missing_connections(self) -> list[str]:
         missing = []
@@ -174,7 +193,6 @@ class Monitor(SpunNode):
 
     def send_goal(self, target: float, duration: float, timeout: float, check) -> int:
         """Publish the goal and wait for its status; return the move's first sample."""
-        from crane_bringup.orchestrate import GraphError
         goal = JointTrajectory(joint_names=['trolley'])
         point = JointTrajectoryPoint(positions=[target])
         point.time_from_start.sec = int(duration)
@@ -188,10 +206,20 @@ class Monitor(SpunNode):
         return int(dict((v.key, v.value) for v in self.goal_status.values)['start_sample'])
 
     def wait_sample(self, sample: int, timeout: float, check) -> None:
-        from crane_bringup.orchestrate import GraphError
         if not self.wait_until(lambda: self.latest_sample >= sample, timeout, check):
             raise GraphError(f'the move did not finish within {timeout:.0f} s of wall time '
                              f'(reached sample {self.latest_sample} of {sample})')
+
+    def wait_metrics(self, start_sample: int, timeout: float, check) -> dict:
+        """Return the plant's metrics of the move that started at ``start_sample``."""
+        if not self.wait_until(lambda: start_sample in self.move_metrics, timeout, check):
+            raise GraphError(f'the plant published no metrics of the move within {timeout:.0f} '
+                             's of its end')
+        return self.move_metrics[start_sample]
+
+    def latest_state(self) -> tuple:
+        """[p, v, theta, omega] of the latest ground-truth sample received."""
+        return self.samples[self.latest_sample][0]
 
     def counter(self, key: str) -> int:
         return sum(int(values[key]) for values in self.health.values() if key in values)

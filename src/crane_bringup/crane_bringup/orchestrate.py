@@ -8,8 +8,9 @@ each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL, each after a t
 on Ctrl-C or when a node dies.
 """
 
+from contextlib import contextmanager
 import ctypes
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import json
 import os
 from pathlib import Path
@@ -21,25 +22,23 @@ import time as wall
 import numpy as np
 import yaml
 
+from crane_bringup.domain import claim_domain
+from crane_bringup.errors import GraphError
 from crane_core.config import config_document, CraneConfig
-from crane_core.metrics import compute_metrics
+from crane_core.metrics import partial_metrics
 from crane_core.registry import make_controller
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
 
 NODES = ('plant_node', 'sensor_node', 'estimator_node', 'controller_node')
-RECORDER = 'recorder_node'      # optional: the run goes on without it
+CONTROLLER = 'controller_node'  # stopped first: at SIGINT it brings the crane to rest
+RECORDER = 'recorder_node'      # optional: the run goes on without it; stopped last
 STOP_WAIT_S = 5.0
+CONTROLLER_STOP_WAIT_S = 10.0   # its braking takes v / a_max (2 s from v_max) and a settling
 PR_SET_PDEATHSIG = 1            # prctl(2)
 GRAPH_TIMEOUT_S = 30.0
-
-
-class GraphError(RuntimeError):
-    """The graph could not run the move; the message says what failed."""
-
-
-def private_domain_id() -> int:
-    """Return a ROS_DOMAIN_ID of this process's own, for the graph it starts."""
-    return 10 + os.getpid() % 90
+# after the controller stopped: the drive's own quick stop (lockstep: 5 s without a command,
+# then the braking) brings a crane to rest that the controller could not
+REST_WAIT_S = 10.0
 
 
 @dataclass
@@ -50,7 +49,7 @@ class RunOptions:
     controller: str
     mode: str
     out: Path
-    domain_id: int = field(default_factory=private_domain_id)
+    domain_id: int | None = None    # None: the environment's ROS_DOMAIN_ID, or a free one
     bag: Path | None = None         # record the run into this bag directory
     namespace: str = ''             # the crane's namespace, as /crane1 ('': the root)
 
@@ -128,44 +127,93 @@ class Processes:
         return [name for name, process in self.running.items() if process.poll() is not None]
 
     def check_alive(self, optional: tuple[str, ...] = ()) -> None:
-        """Raise GraphError with its log's tail if a node, other than ``optional``, exited."""
+        """Raise GraphError naming how a node, other than ``optional``, exited, and its log."""
         dead = [name for name in self.dead() if name not in optional]
         if dead:
-            raise GraphError(f'node {dead[0]} exited:\n{self.log_tail(dead[0])}')
+            raise GraphError(self.exit_report(dead[0]))
+
+    def exit_report(self, name: str) -> str:
+        """Say how the node ``name`` ended (the signal that killed it, or its status), and why."""
+        tail = self.log_tail(name)
+        return (f'node {name} {exit_cause(self.running[name].returncode)}'
+                + (f'; the end of its log ({self.logs / f"{name}.log"}):\n{tail}' if tail
+                   else f' (its log {self.logs / f"{name}.log"} is empty)'))
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         text = (self.logs / f'{name}.log').read_text().splitlines()
         return '\n'.join(text[-lines:])
 
-    def stop(self) -> dict[str, int]:
-        """Stop the nodes one at a time, in start order, the recorder last; return exit codes.
+    def stop(self, after_controller=lambda: None) -> dict[str, int]:
+        """Stop the nodes one at a time; return their exit codes.
 
-        Each gets SIGINT, then SIGTERM, then SIGKILL, STOP_WAIT_S apart. One at a time:
-        Fast DDS 2.14 can deadlock a node whose participant is being destroyed while it
-        hears another participant's endpoints go away (seen with gdb: the main thread spins
-        in DomainParticipant::set_listener, waiting for a discovery callback that waits for
-        a lock). The recorder stops last, so that it takes everything the others sent.
+        The controller first: at SIGINT it brings the crane to rest before it exits. Then
+        ``after_controller()`` (waiting for the crane to be at rest), then the others in start
+        order, the recorder last, so that it takes everything the others sent. Each gets
+        SIGINT, then SIGTERM, then SIGKILL, STOP_WAIT_S apart. One at a time: Fast DDS 2.14
+        can deadlock a node whose participant is being destroyed while it hears another
+        participant's endpoints go away (seen with gdb: the main thread spins in
+        DomainParticipant::set_listener, waiting for a discovery callback that waits for a
+        lock).
         """
-        for name in sorted(self.running, key=lambda name: name == RECORDER):
-            self._stop(self.running[name])
+        for name in sorted(self.running, key=lambda name: (name != CONTROLLER,
+                                                           name == RECORDER)):
+            self._stop(self.running[name],
+                       CONTROLLER_STOP_WAIT_S if name == CONTROLLER else STOP_WAIT_S)
+            if name == CONTROLLER:
+                after_controller()
         return {name: process.returncode for name, process in self.running.items()}
 
     @staticmethod
-    def _stop(process: subprocess.Popen) -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+    def _stop(process: subprocess.Popen, first_wait: float) -> None:
+        for sig, wait in ((signal.SIGINT, first_wait), (signal.SIGTERM, STOP_WAIT_S),
+                          (signal.SIGKILL, STOP_WAIT_S)):
             if process.poll() is not None:
                 return
             process.send_signal(sig)
             try:
-                process.wait(STOP_WAIT_S)
+                process.wait(wait)
             except subprocess.TimeoutExpired:
                 pass
 
 
+@contextmanager
+def signals_held():
+    """Hold SIGINT and SIGTERM off meanwhile: a second Ctrl-C must not cut a stop short."""
+    try:
+        previous = {number: signal.signal(number, _say_stopping)
+                    for number in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:                                  # not the main thread: nothing to hold
+        previous = {}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def _say_stopping(*_) -> None:
+    print('crane: stopping the crane first, then the nodes one at a time', file=sys.stderr)
+
+
+def exit_cause(code: int) -> str:
+    """Say how a process ended, from its return code: the signal's name, or the status."""
+    if code < 0:
+        try:
+            return f'was killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'was killed by signal {-code}'
+    return f'exited with status {code}'
+
+
 def ros_environment(domain_id: int) -> dict:
+    """The environment of a graph's processes: its domain, this host only, and our Fast DDS
+    profile (config/fastdds.xml: a dead node is forgotten in 3 s) unless one is set."""
     environment = dict(os.environ)
     environment['ROS_DOMAIN_ID'] = str(domain_id)
     environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if 'CRANE_CONFIG_DIR' in environment:
+        environment.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                               str(Path(environment['CRANE_CONFIG_DIR']) / 'fastdds.xml'))
     return environment
 
 
@@ -174,6 +222,8 @@ class Graph:
 
     def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path):
         self.options, self.config = options, config
+        self.domain = claim_domain(options.domain_id)
+        options.domain_id = self.domain.domain_id
         os.environ.update(ros_environment(options.domain_id))
         from crane_bringup.monitor import Monitor          # rclpy only for the graph commands
         options.out.mkdir(parents=True, exist_ok=True)
@@ -181,6 +231,10 @@ class Graph:
         self.processes = Processes(options, params, ros_environment(options.domain_id))
         self.recorder_exit = ''
         self.exit_codes: dict[str, int] = {}       # once every node stopped
+        self.start_sample: int | None = None      # of the move, once its goal was accepted
+        self.goal_sent = 0.0                      # perf_counter() when the goal went out
+        self.move_ended = False                   # the plant published the move's metrics
+        self.rest: str | None = None              # how the crane was left at the stop
         self.monitor = Monitor(config, recording=options.bag is not None,
                                namespace=options.namespace)
 
@@ -188,34 +242,58 @@ class Graph:
         return self
 
     def __exit__(self, *exc_info) -> None:
-        self.monitor.close()
-        self.exit_codes = self.processes.stop()
+        with signals_held():
+            try:
+                self.exit_codes = self.processes.stop(after_controller=self._wait_at_rest)
+            finally:
+                self.monitor.close()
+                self.domain.release()
         (self.options.out / 'exit_codes.json').write_text(
             json.dumps(self.exit_codes, indent=2) + '\n')
 
+    def _wait_at_rest(self) -> None:
+        """Wait (REST_WAIT_S at most) until the ground truth shows the trolley at rest."""
+        monitor, tolerance = self.monitor, self.config.metrics.velocity_tolerance
+        if 'plant_node' in self.processes.dead() or monitor.latest_sample < 0:
+            return
+        at_rest = monitor.wait_for(lambda: abs(monitor.latest_state()[1]) <= tolerance,
+                                   REST_WAIT_S)
+        p, v, theta, _ = monitor.latest_state()
+        self.rest = (f'{"at rest" if at_rest else "STILL MOVING"} at p = {p:.4g} m '
+                     f'(v = {v:.3g} m/s, swing {theta:.3g} rad) when the simulator stopped')
+
     def unclean_exits(self) -> dict[str, str]:
-        """Return, for each node that did not exit 0 when stopped, its exit code and log tail."""
-        return {name: f'exit code {code}:\n{self.processes.log_tail(name)}'
+        """Return, for each node that did not exit 0 when stopped, how it ended and why."""
+        return {name: self.processes.exit_report(name)
                 for name, code in self.exit_codes.items() if code != 0}
 
     def check_alive(self) -> None:
+        """Raise GraphError if a node died (but the recorder) or the domain is shared."""
         if RECORDER in self.processes.dead() and self.monitor.recording:   # the run goes on
             self.monitor.recording = False
-            self.recorder_exit = self.processes.log_tail(RECORDER)
+            self.recorder_exit = self.processes.exit_report(RECORDER)
         self.processes.check_alive(optional=(RECORDER,))
+        foreign = self.monitor.foreign_nodes()
+        if foreign:
+            raise GraphError(f'ROS_DOMAIN_ID={self.options.domain_id} is shared with nodes '
+                             f'that are not this run\'s ({", ".join(foreign)}): their topics '
+                             'would mix with the crane\'s. Set another ROS_DOMAIN_ID, or '
+                             'unset it to have a free one picked')
 
     def recording_problem(self) -> str | None:
         """Say why the bag is incomplete, if it is.
 
         The recorder failed, exited, or (known once every node stopped) wrote no
-        metrics.json, as it does when it missed ground truth of the move.
+        metrics.json of a move that ended.
         """
+        bag = self.options.bag
         if self.recorder_exit:
-            return f'the recorder exited:\n{self.recorder_exit}'
+            return (f'{self.recorder_exit}\nwhat it flushed is in {bag}: ./crane bag recover '
+                    f'{bag}')
         error = self.monitor.last_error('crane_recorder')
-        if error is None and self.exit_codes and self.options.bag is not None \
-                and not (self.options.bag / 'metrics.json').is_file():
-            error = ('the recorder wrote no metrics.json: it lacks ground truth of the move '
+        if error is None and self.move_ended and self.exit_codes and bag is not None \
+                and not (bag / 'metrics.json').is_file():
+            error = ('the recorder wrote no metrics.json of the move '
                      f'(see {self.processes.logs / "recorder_node.log"})')
         return error
 
@@ -231,9 +309,19 @@ class Graph:
 
     def run_move(self) -> tuple[dict, Trajectory]:
         """Run the configured task to the end of its hold; return metrics and ground truth."""
+        self.start_move()
+        return self.finish_move()
+
+    def start_move(self) -> int:
+        """Send the configured task's goal; return the move's first sample."""
+        self.goal_sent = wall.perf_counter()
+        self.start_sample = self.send_goal(self.config.task.p_d, self.config.task.T)
+        return self.start_sample
+
+    def finish_move(self) -> tuple[dict, Trajectory]:
+        """Wait for the started move's end and hold; return its metrics and ground truth."""
         config, monitor = self.config, self.monitor
-        started = wall.perf_counter()
-        start_sample = self.send_goal(config.task.p_d, config.task.T)
+        started, start_sample = self.goal_sent, self.start_sample
         end_sample = start_sample + round((config.task.T + config.metrics.hold_window)
                                           / config.timing.t_0)
         budget = 10.0 * (config.task.T + config.metrics.hold_window) + GRAPH_TIMEOUT_S
@@ -242,13 +330,13 @@ class Graph:
         move_wall_time = wall.perf_counter() - started
         monitor.wait_sample(end_sample, budget, self.check_alive)
         wall_time = wall.perf_counter() - started
-        try:
-            trajectory, lost = sampled_trajectory(
-                monitor.samples, start_sample, end_sample, config,
-                fill_gaps=self.options.mode == 'realtime')
+        metrics = dict(monitor.wait_metrics(start_sample, GRAPH_TIMEOUT_S, self.check_alive))
+        self.move_ended = True
+        try:            # the ground truth as this process received it, for trajectory.csv
+            trajectory, lost = sampled_trajectory(monitor.samples, start_sample, end_sample,
+                                                  config, fill_gaps=True)
         except LostSamplesError as error:
             raise GraphError(str(error)) from None
-        metrics = compute_metrics(trajectory, config, config.mpc.alpha)
         latencies = monitor.latencies_ms
         metrics.update({
             'wall_time_s': wall_time,
@@ -261,4 +349,20 @@ class Graph:
             'softened_periods': monitor.counter('softened_periods'),
             'lost_state_samples': lost,
         })
+        return metrics, trajectory
+
+    def partial_move(self) -> tuple[dict, Trajectory] | None:
+        """Return the metrics and ground truth of a move cut short, over what was received.
+
+        None if no move started. The metrics are ``partial_metrics`` of the samples from the
+        move's start to the last one received, with ``lost_state_samples``.
+        """
+        monitor = self.monitor
+        if self.start_sample is None or monitor.latest_sample <= self.start_sample:
+            return None
+        trajectory, lost = sampled_trajectory(monitor.samples, self.start_sample,
+                                              monitor.latest_sample, self.config,
+                                              fill_gaps=True)
+        metrics = partial_metrics(trajectory, self.config, self.config.mpc.alpha)
+        metrics['lost_state_samples'] = lost
         return metrics, trajectory

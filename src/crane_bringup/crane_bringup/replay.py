@@ -25,6 +25,7 @@ import yaml
 
 from crane_bag.qos import playback_profile
 from crane_bag.reader import Bag, BagMessage
+from crane_bringup.domain import claim_domain
 from crane_bringup.monitor import CHECK_S, SpunNode
 from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, params_file, Processes,
                                        ros_environment, RunOptions)
@@ -138,6 +139,7 @@ class Player(SpunNode):
 
 @dataclass
 class RerunResult:
+    domain_id: int                 # the ROS domain the fresh nodes ran on
     compared: int                  # command instants compared
     missing: list[int]             # recorded command samples the fresh nodes did not answer
     beyond_the_bag: int            # recorded commands whose measurements the bag lacks
@@ -265,16 +267,21 @@ class RerunDriver(SpunNode):
 
 
 def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
-          domain_id: int) -> RerunResult:
-    """Re-run the recorded move through a fresh estimator and controller; compare commands."""
+          domain_id: int | None = None) -> RerunResult:
+    """Re-run the recorded move through a fresh estimator and controller; compare commands.
+
+    The nodes run on ``domain_id``, or the environment's ROS_DOMAIN_ID, or a free domain
+    (``claim_domain``), held until they stopped.
+    """
     if bag.custom_data.get('crane.mode', 'lockstep') != 'lockstep':
         raise GraphError('a re-run reproduces lockstep recordings; this bag was recorded in '
                          f'{bag.custom_data.get("crane.mode")} mode')
     config_path, config = recorded_config(bag, overrides, out)
+    domain = claim_domain(domain_id)
     options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
                          controller=controller or bag.custom_data.get('crane.controller_type',
                                                                       'mpc'),
-                         mode='lockstep', out=out, domain_id=domain_id)
+                         mode='lockstep', out=out, domain_id=domain.domain_id)
     names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
              for suffix in ('/measurements', '/goal', '/cmd/accel', '/cmd/force')}
     if None in names.values():
@@ -298,9 +305,9 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
                                   round(config.sensing.period / config.timing.t_0))
     if lost_from is not None:
         feed = [entry for entry in feed if entry[0] == 'goal' or entry[2] < lost_from]
-    os.environ.update(ros_environment(domain_id))
-    processes = Processes(options, [params_file(options, config)], ros_environment(domain_id),
-                          RERUN_NODES)
+    os.environ.update(ros_environment(domain.domain_id))
+    processes = Processes(options, [params_file(options, config)],
+                          ros_environment(domain.domain_id), RERUN_NODES)
     driver = RerunDriver(config, make_controller(options.controller, config).period)
     check = processes.check_alive
     try:
@@ -316,8 +323,10 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     finally:
         driver.close()
         processes.stop()
+        domain.release()
     compared = sorted(s for s in reproducible if s in driver.accels and s in driver.forces)
     return RerunResult(
+        domain_id=domain.domain_id,
         compared=len(compared),
         missing=sorted(reproducible - set(compared)),
         beyond_the_bag=len(set(recorded_accels) - reproducible),

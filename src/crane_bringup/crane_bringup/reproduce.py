@@ -78,7 +78,7 @@ def run_case(case: Case, load: Callable[[str], CraneConfig]) -> tuple[dict, Traj
               'p_d_m': config.task.p_d,
               **compute_metrics(trajectory, config, case.alpha),
               'planned_energy_J': controller.planned_energy_J}
-    reports = getattr(controller, 'reports', [])
+    reports = controller.reports
     record['softened_steps'] = sum(report.softened for report in reports)
     return record, trajectory
 

@@ -150,6 +150,12 @@ def test_set_overrides_reach_the_run(tmp_path):
     (['simulate', '--scenario', 'no_such_scenario'], 'unknown scenario (known: impulse,'),
     (['simulate', '--scenario', 'missing.yaml'], 'missing.yaml: <file>: cannot be read'),
     (['simulate', '--set', 'task.p_d=5'], 'limits.v_max'),
+    # the force laws and the LQR used to take any goal: eem reached 31 m/s and 2.89 rad
+    (['simulate', '--controller', 'eem', '--set', 'task.p_d=100'], 'limits.v_max'),
+    (['simulate', '--controller', 'lqr', '--set', 'task.p_d=100'], 'limits.v_max'),
+    (['run', '--controller', 'eem', '--set', 'task.p_d=100'], 'limits.v_max'),
+    (['simulate', '--controller', 'e2', '--set', 'limits.theta_max=0.002'],
+     'limits.theta_max'),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     assert cli.main([*argv, '--out', str(tmp_path)]) == 2
