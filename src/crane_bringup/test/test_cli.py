@@ -83,10 +83,12 @@ def test_set_overrides_reach_the_run(tmp_path):
     (['simulate', '--scenario', 'no_such_scenario'], 'unknown scenario (known: impulse,'),
     (['simulate', '--scenario', 'missing.yaml'], 'missing.yaml: <file>: cannot be read'),
     (['simulate', '--set', 'task.p_d=5'], 'limits.v_max'),
+    (['simulate', '--set', 'task.T=0.5'], '--set: task.T: '),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     assert cli.main([*argv, '--out', str(tmp_path)]) == 2
-    assert message in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert message in error and 'Traceback' not in error
     assert not (tmp_path / 'metrics.json').exists()
 
 

@@ -9,6 +9,7 @@ the key it came from, so that a node or a command never starts on a bad value.
 from dataclasses import asdict, dataclass, field, fields
 import math
 from pathlib import Path
+import re
 from typing import Any, Mapping, Sequence
 
 import yaml
@@ -263,18 +264,36 @@ def _whole_multiple(numerator: float, denominator: float) -> bool:
 
 
 class _Layers:
-    """Merged raw values and the source (file or ``--set``) each one came from."""
+    """Merged raw values, the source (file or ``--set``) each came from, and the sources' order.
+
+    The order says which of two keys the user changed last: ``--set`` comes after a scenario
+    file, which comes after the base file. An error between keys names that one first.
+    """
 
     def __init__(self):
         self.values: dict[str, Any] = {}
         self.sources: dict[str, str] = {}
+        self._order: dict[str, int] = {}      # source -> its place in the layering
 
     def source_of(self, key: str) -> str:
-        return self.sources.get(key, self.sources.get(key.split('.')[0], '<config>'))
+        section = re.split(r'[.\[]', key, maxsplit=1)[0]
+        return self.sources.get(key, self.sources.get(section, '<config>'))
+
+    def named(self, key: str, value: Any) -> str:
+        """Say ``key = value (source)``: a key an error involves besides the one it blames."""
+        return f'{key} = {value!r} ({self.source_of(key)})'
+
+    def last_set(self, *keys: str) -> str:
+        """Return the key among ``keys`` that the latest layer set (the first one on a tie)."""
+        return max(keys, key=lambda key: self._order.get(self.source_of(key), -1))
+
+    def error(self, key: str, value: Any, reason: str) -> 'ConfigError':
+        return ConfigError(self.source_of(key), key, f'{reason}, got {value!r}')
 
     def merge(self, document: Any, source: str) -> None:
         if not isinstance(document, Mapping):
             raise ConfigError(source, '<top level>', 'must be a mapping of sections')
+        self._order.setdefault(source, len(self._order))
         for section, body in document.items():
             if section in _LIST_SECTIONS:
                 self.set(section, body, source)
@@ -294,6 +313,7 @@ class _Layers:
             names = [f.name for f in fields(_SECTIONS[section])]
             if key not in names:
                 raise ConfigError(source, dotted, f'unknown key (known: {", ".join(names)})')
+        self._order.setdefault(source, len(self._order))
         self.values[dotted] = value
         self.sources[dotted] = source
 
@@ -361,36 +381,42 @@ def _build_changes(layers: _Layers) -> tuple[ParameterStep, ...]:
     return tuple(sorted(steps, key=lambda step: step.time))
 
 
+_MULTIPLE = ('must be a whole multiple of {other}', 'must divide {other} a whole number of times')
+# Pairs of keys that must agree: (first, second), whether (first value, second value) agree,
+# and what each must do, said of it. When both came from the same layer, the first is blamed.
+_PAIRED_RULES = (
+    (('timing.t_c', 'timing.t_0'), _whole_multiple, _MULTIPLE),
+    (('task.T', 'timing.t_c'), _whole_multiple, _MULTIPLE),
+    (('sensing.period', 'timing.t_0'), _whole_multiple, _MULTIPLE),
+    (('sensing.period', 'timing.t_c'), lambda period, t_c: _whole_multiple(t_c, period),
+     _MULTIPLE[::-1]),
+    (('sensing.delay', 'sensing.period'),
+     lambda delay, period: delay == 0.0 or _whole_multiple(delay, period), _MULTIPLE),
+    (('disturbance.window_end', 'disturbance.window_start'), lambda end, start: end > start,
+     ('must be after {other}', 'must be before {other}')),
+    (('metrics.residual_window', 'task.T'), lambda window, duration: window <= duration,
+     ('must not exceed {other}', 'must be at least {other}')),
+)
+
+
+def _value(config: CraneConfig, dotted: str) -> Any:
+    section, _, key = dotted.partition('.')
+    return getattr(getattr(config, section), key)
+
+
 def _check_consistency(config: CraneConfig, layers: _Layers) -> None:
-    timing = config.timing
-    if not _whole_multiple(timing.t_c, timing.t_0):
-        raise ConfigError(layers.source_of('timing.t_c'), 'timing.t_c',
-                          f'must be a whole multiple of timing.t_0 = {timing.t_0}, '
-                          f'got {timing.t_c}')
-    if not _whole_multiple(config.task.T, timing.t_c):
-        raise ConfigError(layers.source_of('task.T'), 'task.T',
-                          f'must be a whole multiple of timing.t_c = {timing.t_c}, '
-                          f'got {config.task.T}')
-    sensing = config.sensing
-    fits = _whole_multiple(sensing.period, timing.t_0) and _whole_multiple(timing.t_c,
-                                                                           sensing.period)
-    if not fits:
-        raise ConfigError(layers.source_of('sensing.period'), 'sensing.period',
-                          f'must be a whole multiple of timing.t_0 = {timing.t_0} and divide '
-                          f'timing.t_c = {timing.t_c}, got {sensing.period}')
-    if sensing.delay > 0.0 and not _whole_multiple(sensing.delay, sensing.period):
-        raise ConfigError(layers.source_of('sensing.delay'), 'sensing.delay',
-                          f'must be a whole multiple of sensing.period = {sensing.period}, '
-                          f'got {sensing.delay}')
-    disturbance = config.disturbance
-    if disturbance.window_end <= disturbance.window_start:
-        raise ConfigError(layers.source_of('disturbance.window_end'), 'disturbance.window_end',
-                          f'must be after disturbance.window_start = '
-                          f'{disturbance.window_start}, got {disturbance.window_end}')
-    if config.metrics.residual_window > config.task.T:
-        raise ConfigError(layers.source_of('metrics.residual_window'), 'metrics.residual_window',
-                          f'must not exceed task.T = {config.task.T}, '
-                          f'got {config.metrics.residual_window}')
+    """Check the pairs of keys that must agree; blame the one the user set last.
+
+    ``--set task.T=0.5`` is then told that task.T must be at least metrics.residual_window,
+    and where that came from, rather than the base file's residual_window that it is short.
+    """
+    for keys, agree, reasons in _PAIRED_RULES:
+        values = [_value(config, key) for key in keys]
+        if agree(*values):
+            continue
+        blamed = keys.index(layers.last_set(*keys))
+        other = layers.named(keys[1 - blamed], values[1 - blamed])
+        raise layers.error(keys[blamed], values[blamed], reasons[blamed].format(other=other))
 
 
 def parse_override(text: str) -> tuple[str, Any]:

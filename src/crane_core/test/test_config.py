@@ -135,3 +135,26 @@ def test_a_config_document_loads_back_to_the_same_config(tmp_path, base_config):
     path.write_text(yaml.safe_dump(config_document(config)))
     assert load_config(path) == config
     assert load_config(path) != load_config(base_config)
+
+
+@pytest.mark.parametrize('scenario, overrides, blamed, other', [
+    ('', ['task.T=0.5'], ('--set', 'task.T'), ('metrics.residual_window', 'base')),
+    ('task: {T: 0.5}\n', [], ('scenario', 'task.T'), ('metrics.residual_window', 'base')),
+    ('task: {T: 0.5}\n', ['metrics.residual_window=1'], ('--set', 'metrics.residual_window'),
+     ('task.T', 'scenario')),
+    ('', ['timing.t_0=0.03'], ('--set', 'timing.t_0'), ('timing.t_c', 'base')),
+    ('sensing: {period: 0.05}\n', ['timing.t_c=0.14'], ('--set', 'timing.t_c'),
+     ('sensing.period', 'scenario')),
+    ('', ['disturbance.window_start=5'], ('--set', 'disturbance.window_start'),
+     ('disturbance.window_end', 'base')),
+])
+def test_keys_that_disagree_blame_the_one_set_last_and_name_the_other(
+        tmp_path, base_config, scenario, overrides, blamed, other):
+    overlay = tmp_path / 'scenario.yaml'
+    overlay.write_text(scenario or '{}\n')
+    sources = {'--set': '--set', 'scenario': str(overlay), 'base': str(base_config)}
+    with pytest.raises(ConfigError) as raised:
+        load_config(base_config, [overlay], overrides)
+    assert (raised.value.source, raised.value.key) == (sources[blamed[0]], blamed[1])
+    assert f'{other[0]} = ' in raised.value.reason
+    assert f'({sources[other[1]]})' in raised.value.reason
