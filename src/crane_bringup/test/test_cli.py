@@ -84,11 +84,12 @@ def test_set_overrides_reach_the_run(tmp_path):
     (['simulate', '--scenario', 'missing.yaml'], 'missing.yaml: <file>: cannot be read'),
     (['simulate', '--set', 'task.p_d=5'], 'limits.v_max'),
     (['simulate', '--set', 'task.T=0.5'], '--set: task.T: '),
+    (['simulate', '--set', 'plant.l=1e300'], '--set: plant.l: '),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     assert cli.main([*argv, '--out', str(tmp_path)]) == 2
     error = capsys.readouterr().err
-    assert message in error and 'Traceback' not in error
+    assert message in error and 'Traceback' not in error and 'Warning' not in error
     assert not (tmp_path / 'metrics.json').exists()
 
 

@@ -355,11 +355,12 @@ def _build_section(layers: _Layers, section: str):
     return cls(**kwargs)
 
 
-def _build_changes(layers: _Layers) -> tuple[ParameterStep, ...]:
+def _build_changes(layers: _Layers) -> list[tuple[str, ParameterStep]]:
+    """Return the parameter steps in time order, each with its key (``changes[i]``)."""
     raw = layers.values.get('changes', [])
     source = layers.source_of('changes')
     if raw is None:
-        return ()
+        return []
     if not isinstance(raw, Sequence) or isinstance(raw, str):
         raise ConfigError(source, 'changes', 'must be a list of {time: s, <M|m|l>: value}')
     steps = []
@@ -377,8 +378,8 @@ def _build_changes(layers: _Layers) -> tuple[ParameterStep, ...]:
         value = _typed(item[name], float, source, f'{key}.{name}')
         if value <= 0.0:
             raise ConfigError(source, f'{key}.{name}', f'must be > 0, got {value!r}')
-        steps.append(ParameterStep(time, name, value))
-    return tuple(sorted(steps, key=lambda step: step.time))
+        steps.append((key, ParameterStep(time, name, value)))
+    return sorted(steps, key=lambda keyed: keyed[1].time)
 
 
 _MULTIPLE = ('must be a whole multiple of {other}', 'must divide {other} a whole number of times')
@@ -417,6 +418,79 @@ def _check_consistency(config: CraneConfig, layers: _Layers) -> None:
         blamed = keys.index(layers.last_set(*keys))
         other = layers.named(keys[1 - blamed], values[1 - blamed])
         raise layers.error(keys[blamed], values[blamed], reasons[blamed].format(other=other))
+
+
+# The periods at which a controller samples the crane [s].
+CONTROL_PERIODS = ('timing.t_c', 'baselines.energy_period', 'baselines.lqr_period',
+                   'baselines.shaping_period')
+RK4_STABILITY = 2.0 * math.sqrt(2.0)     # classical RK4 is stable for w t below this
+# Physical scales of the model, each finite and above zero for any crane: (what it is, the
+# symbols it needs, its value from them). One that overflows (or vanishes) makes every
+# computation with it meaningless: --set plant.l=1e300 gives an infinite m l^2.
+_SCALES = (
+    ("the swing's natural frequency squared g / l", ('g', 'l'),
+     lambda q: q['g'] / q['l']),
+    ("the payload's moment of inertia m l^2", ('m', 'l'), lambda q: q['m'] * q['l'] * q['l']),
+    ("the payload's potential energy m g l", ('m', 'g', 'l'),
+     lambda q: q['m'] * q['g'] * q['l']),
+    ('the force of full acceleration (M + m) a_max', ('M', 'm', 'a_max'),
+     lambda q: (q['M'] + q['m']) * q['a_max']),
+    ('the kinetic energy at full speed (M + m) v_max^2 / 2', ('M', 'm', 'v_max'),
+     lambda q: 0.5 * (q['M'] + q['m']) * q['v_max'] * q['v_max']),
+    ('the swing that full acceleration holds, a_max / g', ('a_max', 'g'),
+     lambda q: q['a_max'] / q['g']),
+)
+
+
+def _disagreement(layers: _Layers, values: dict[str, Any], statement: str) -> ConfigError:
+    """Return the error for keys that together make ``statement`` true, naming each one.
+
+    It is raised for the key the user set last; the others follow with their sources.
+    """
+    key = layers.last_set(*values)
+    others = ', '.join(layers.named(other, value) for other, value in values.items()
+                       if other != key)
+    return layers.error(key, values[key], f'{statement} (with {others})')
+
+
+def _plant_variants(config: CraneConfig, keyed_steps) -> list[dict[str, tuple[str, float]]]:
+    """Return the crane as the run meets it: symbol -> (key, value), nominal then each step."""
+    symbols = {name: (f'plant.{name}', getattr(config.plant, name)) for name in 'Mmlg'}
+    symbols.update({name: (f'limits.{name}', getattr(config.limits, name))
+                    for name in ('a_max', 'v_max')})
+    variants = [symbols]
+    for key, step in keyed_steps:
+        variants.append({**variants[-1], step.name: (f'{key}.{step.name}', step.value)})
+    return variants
+
+
+def _check_model(config: CraneConfig, layers: _Layers, keyed_steps) -> None:
+    """Reject values that leave the model meaningless, for the crane before and after each step.
+
+    Its scales must be finite; every control period must be under half a swing period (the
+    Nyquist limit: slower, a controller sees the swing aliased and cannot damp it); the plant's
+    RK4 step t_0 must stay inside the method's stability bound for the swing.
+    """
+    for symbols in _plant_variants(config, keyed_steps):
+        for what, needed, scale in _SCALES:
+            value = scale({name: symbols[name][1] for name in needed})
+            if not (math.isfinite(value) and value > 0.0):
+                raise _disagreement(layers, dict(symbols[name] for name in needed),
+                                    f'{what} {"overflows" if value else "vanishes"}')
+        (l_key, rope), (g_key, gravity) = symbols['l'], symbols['g']
+        frequency = math.sqrt(gravity / rope)
+        for period_key in CONTROL_PERIODS:
+            period = _value(config, period_key)
+            if frequency * period >= math.pi:
+                raise _disagreement(
+                    layers, {l_key: rope, g_key: gravity, period_key: period},
+                    f'a swing, 2 pi sqrt(l / g) = {2.0 * math.pi / frequency:.3g} s, must last '
+                    f'more than two periods of {period_key}, or the controller cannot see it')
+        if frequency * config.timing.t_0 >= RK4_STABILITY:
+            raise _disagreement(
+                layers, {l_key: rope, g_key: gravity, 'timing.t_0': config.timing.t_0},
+                f'the plant integrates the swing unstably: sqrt(g / l) t_0 = '
+                f'{frequency * config.timing.t_0:.3g} must be below {RK4_STABILITY:.3g} (RK4)')
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -463,6 +537,8 @@ def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
             raise ConfigError('--set', dotted, 'unknown section')
         layers.set(dotted, value, '--set')
     sections = {name: _build_section(layers, name) for name in _SECTIONS}
-    config = CraneConfig(changes=_build_changes(layers), **sections)
+    keyed_steps = _build_changes(layers)
+    config = CraneConfig(changes=tuple(step for _, step in keyed_steps), **sections)
     _check_consistency(config, layers)
+    _check_model(config, layers, keyed_steps)
     return config

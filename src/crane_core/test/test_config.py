@@ -158,3 +158,32 @@ def test_keys_that_disagree_blame_the_one_set_last_and_name_the_other(
     assert (raised.value.source, raised.value.key) == (sources[blamed[0]], blamed[1])
     assert f'{other[0]} = ' in raised.value.reason
     assert f'({sources[other[1]]})' in raised.value.reason
+
+
+RK4_LIMIT_CASE = ['timing.t_0=0.5', 'timing.t_c=0.5', 'sensing.period=0.5', 'plant.l=0.29']
+
+
+@pytest.mark.parametrize('overrides, key, words', [
+    (['plant.l=1e300'], 'plant.l', ('m l^2 overflows', 'plant.m = ')),
+    (['limits.v_max=1e300'], 'limits.v_max', ('overflows', 'plant.M = ', 'plant.m = ')),
+    (['plant.l=1e-6'], 'plant.l', ('two periods of timing.t_c', 'plant.g = ', 'timing.t_c = ')),
+    (['plant.g=1e300'], 'plant.g', ('two periods of timing.t_c', 'plant.l = ')),
+    (['timing.t_c=1'], 'timing.t_c', ('two periods of timing.t_c', 'plant.l = ', 'plant.g = ')),
+    (['baselines.lqr_period=1'], 'baselines.lqr_period', ('two periods of baselines.lqr_period',)),
+    (RK4_LIMIT_CASE, 'plant.l', ('integrates the swing unstably', 'timing.t_0 = ')),
+])
+def test_values_that_leave_the_model_meaningless_are_rejected(base_config, overrides, key,
+                                                              words):
+    with pytest.raises(ConfigError) as raised:
+        load_config(base_config, overrides=overrides)
+    assert (raised.value.source, raised.value.key) == ('--set', key)
+    assert all(word in raised.value.reason for word in words)
+    assert f'({base_config})' in raised.value.reason
+
+
+def test_a_parameter_step_is_checked_as_the_crane_it_makes(tmp_path, base_config):
+    overlay = tmp_path / 'short_rope.yaml'
+    overlay.write_text('changes: [{time: 1.0, l: 1.0e-6}]\n')
+    with pytest.raises(ConfigError) as raised:
+        load_config(base_config, [overlay])
+    assert (raised.value.source, raised.value.key) == (str(overlay), 'changes[0].l')
