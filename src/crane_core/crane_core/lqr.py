@@ -33,6 +33,19 @@ from scipy import linalg
 from crane_core.command_limits import clip_acceleration
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.linear_model import discretize
+from crane_core.numerics import numeric_errors
+
+
+def lqr_gain(g: np.ndarray, h: np.ndarray, weights: np.ndarray,
+             input_weight: np.ndarray) -> np.ndarray:
+    """Return K (n,) of u = -K x, the infinite-horizon LQR of x(k + 1) = G x(k) + H u(k).
+
+    ``h`` is (n, 1). No finite gain (a swing the input cannot reach in floating point, as
+    with a rope of 1e17 m) is a NumericalError instead of SciPy's warnings and LinAlgError.
+    """
+    with numeric_errors('the LQR gain'):
+        cost_to_go = linalg.solve_discrete_are(g, h, weights, input_weight)
+        return np.linalg.solve(input_weight + h.T @ cost_to_go @ h, h.T @ cost_to_go @ g)[0]
 
 
 def integral_lqr_gain(config: CraneConfig, plant: PlantParams) -> np.ndarray:
@@ -48,10 +61,7 @@ def integral_lqr_gain(config: CraneConfig, plant: PlantParams) -> np.ndarray:
     weights = np.diag([settings.lqr_position_weight, settings.lqr_speed_weight,
                        settings.lqr_swing_weight, settings.lqr_swing_rate_weight,
                        settings.lqr_integral_weight])
-    input_weight = np.array([[settings.lqr_input_weight]])
-    cost_to_go = linalg.solve_discrete_are(g_aug, h_aug, weights, input_weight)
-    return np.linalg.solve(input_weight + h_aug.T @ cost_to_go @ h_aug,
-                           h_aug.T @ cost_to_go @ g_aug)[0]
+    return lqr_gain(g_aug, h_aug, weights, np.array([[settings.lqr_input_weight]]))
 
 
 class IntegralLqr:

@@ -29,12 +29,13 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy import linalg
 
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.controller import InfeasibleTaskError
 from crane_core.linear_model import discretize
+from crane_core.lqr import lqr_gain
 from crane_core.mpc_qp import mechanical_energy_form, ShrinkingHorizonQp, SOLVED
+from crane_core.numerics import numeric_errors
 
 
 @dataclass(frozen=True)
@@ -76,10 +77,7 @@ def minimum_move_time(distance: float, v_max: float, a_max: float) -> float:
 def hold_gain(config: CraneConfig) -> np.ndarray:
     """LQR gain on (14) at t_c that holds x = [p - p_d, v, theta, omega] at zero."""
     g, h = discretize(config.plant.l, config.plant.g, config.timing.t_c)
-    weights = np.diag([100.0, 10.0, 100.0, 1.0])
-    cost_to_go = linalg.solve_discrete_are(g, h[:, None], weights, np.eye(1))
-    return np.linalg.solve(np.eye(1) + h @ cost_to_go @ h[:, None],
-                           h[None, :] @ cost_to_go @ g)[0]
+    return lqr_gain(g, h[:, None], np.diag([100.0, 10.0, 100.0, 1.0]), np.eye(1))
 
 
 class EnergySwingMpc:
@@ -144,6 +142,10 @@ class EnergySwingMpc:
 
     def start(self, state: Sequence[float]) -> None:
         """Plan the move from ``state`` at t = 0; raise InfeasibleTaskError if it cannot be."""
+        with numeric_errors("the MPC's plan"):
+            self._start(state)
+
+    def _start(self, state: Sequence[float]) -> None:
         cfg, limits = self.config, self.config.limits
         distance = cfg.task.p_d - float(state[0])
         self._direction = math.copysign(1.0, distance) if distance != 0.0 else 0.0

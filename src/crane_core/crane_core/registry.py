@@ -8,6 +8,7 @@ from crane_core.energy_laws import E2Law, EemLaw, TkeLaw
 from crane_core.input_shaping import ShapedMove
 from crane_core.lqr import IntegralLqr
 from crane_core.mpc import EnergySwingMpc, OpenLoopPlan
+from crane_core.numerics import numeric_errors
 
 # name -> constructor from (config, alpha); alpha only matters to the MPC and the open loop
 _CONSTRUCTORS: dict[str, Callable[[CraneConfig, float | None], Controller]] = {
@@ -30,4 +31,5 @@ def make_controller(name: str, config: CraneConfig, alpha: float | None = None) 
     if name not in _CONSTRUCTORS:
         raise ValueError(
             f'unknown controller {name!r}: choose one of {", ".join(CONTROLLER_NAMES)}')
-    return _CONSTRUCTORS[name](config, alpha)
+    with numeric_errors(f'the {name} controller'):
+        return _CONSTRUCTORS[name](config, alpha)

@@ -21,6 +21,7 @@ import numpy as np
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.controller import COMMAND_KINDS, command_pair, Controller
 from crane_core.disturbance import Disturbance
+from crane_core.numerics import numeric_errors, NumericalError
 from crane_core.plant import actuating_force_for, friction_force, ParameterSchedule, rk4_step
 from crane_core.sensing import SensorModel, StateEstimator
 
@@ -107,7 +108,16 @@ class SimulatedCrane:
 
 def simulate(config: CraneConfig, controller: Controller,
              friction_compensation: bool = True) -> Trajectory:
-    """Run the task from rest at p = 0 over [0, T] and the hold window after it."""
+    """Run the task from rest at p = 0 over [0, T] and the hold window after it.
+
+    A run whose numbers leave floating point stops with a NumericalError at that sample.
+    """
+    with numeric_errors('the simulation'):
+        return _simulate(config, controller, friction_compensation)
+
+
+def _simulate(config: CraneConfig, controller: Controller,
+              friction_compensation: bool) -> Trajectory:
     t_0 = config.timing.t_0
     samples_per_command = round(controller.period / t_0)
     if samples_per_command < 1 or abs(samples_per_command * t_0 - controller.period) > 1e-9:
@@ -146,6 +156,10 @@ def simulate(config: CraneConfig, controller: Controller,
         forces[n], frictions[n], disturbances[n] = acted.force, acted.friction, acted.disturbance
         commands[n] = crane.command
         states[n + 1] = crane.state
+        if not all(math.isfinite(x) for x in crane.state):
+            raise NumericalError(f'the simulated crane left floating point at t = {n * t_0} s: '
+                                 'a configuration value is outside the range the model can '
+                                 'compute with')
     return Trajectory(time=np.arange(samples + 1) * t_0, state=states, actuating_force=forces,
                       friction=frictions, disturbance=disturbances, command=commands,
                       command_kind=controller.command_kind)
