@@ -12,6 +12,7 @@ from pathlib import Path
 import shutil
 import sys
 
+from crane_bringup.destinations import check_writable, Destination
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.controller import InfeasibleTaskError
 from crane_core.metrics import compute_metrics
@@ -182,6 +183,11 @@ def valid_namespace(namespace: str) -> str:
     return namespace
 
 
+def bag_of(args: argparse.Namespace) -> Path | None:
+    """Return the bag a graph run records into: --bag, else OUT/bag; None with --no-bag."""
+    return None if args.no_bag else Path(args.bag) if args.bag else Path(args.out) / 'bag'
+
+
 def run_graph(args: argparse.Namespace) -> int:
     from crane_bringup import orchestrate
     namespace = valid_namespace(args.namespace)
@@ -190,7 +196,7 @@ def run_graph(args: argparse.Namespace) -> int:
     if hasattr(controller, 'start'):
         controller.start((0.0, 0.0, 0.0, 0.0))          # an infeasible task stops here
     out = Path(args.out)
-    bag = None if args.no_bag else Path(args.bag) if args.bag else out / 'bag'
+    bag = bag_of(args)
     if bag is not None and bag.exists():
         if args.bag:
             raise ConfigError('--bag', args.bag, 'exists: a bag is never written over')
@@ -360,6 +366,30 @@ def run_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def out_destination(args: argparse.Namespace) -> list[Destination]:
+    return [Destination('--out', Path(args.out))]
+
+
+def graph_destinations(args: argparse.Namespace) -> list[Destination]:
+    """OUT, and the bag: the recorder writes it, so a bad one would go unnoticed till the end."""
+    bag = bag_of(args)
+    return [*out_destination(args),
+            *([Destination('--bag' if args.bag else '--out', bag)] if bag else [])]
+
+
+def bench_destinations(args: argparse.Namespace) -> list[Destination]:
+    return [*([Destination('--json', Path(args.json), directory=False)] if args.json else []),
+            *(out_destination(args) if args.recording else [])]
+
+
+def rerun_destinations(args: argparse.Namespace) -> list[Destination]:
+    return out_destination(args) if args.rerun else []
+
+
+def recover_destinations(args: argparse.Namespace) -> list[Destination]:
+    return [Destination('DIRECTORY', Path(args.directory))]
+
+
 def add_set_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--set', action='append', default=[], metavar='SECTION.KEY=VALUE',
                         help='override one configuration value (repeatable)')
@@ -389,11 +419,11 @@ def parser() -> argparse.ArgumentParser:
     add_run_options(demo, 'out/demo')
     add_bag_options(demo)
     demo.set_defaults(handler=run_graph, controller='mpc', scenario='nominal', mode='lockstep',
-                      alpha=0.01, namespace='')
+                      alpha=0.01, namespace='', destinations=graph_destinations)
     sim = commands.add_parser('simulate', help='one batch closed-loop run, no ROS')
     sim.add_argument('--controller', choices=CONTROLLER_NAMES, default='mpc')
     add_run_options(sim, 'out/simulate')
-    sim.set_defaults(handler=run_batch)
+    sim.set_defaults(handler=run_batch, destinations=out_destination)
     graph = commands.add_parser('run', help='one move through the ROS 2 node graph')
     graph.add_argument('--controller', choices=CONTROLLER_NAMES, default='mpc')
     graph.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
@@ -401,11 +431,11 @@ def parser() -> argparse.ArgumentParser:
                        help="the crane's namespace, as /crane1 (its topics are relative)")
     add_run_options(graph, 'out/run')
     add_bag_options(graph)
-    graph.set_defaults(handler=run_graph)
+    graph.set_defaults(handler=run_graph, destinations=graph_destinations)
     reproduce = commands.add_parser('reproduce', help='Sec. 5 of the paper, ours beside theirs')
     add_set_option(reproduce)
     reproduce.add_argument('--out', default='out/reproduce', help='output directory')
-    reproduce.set_defaults(handler=run_reproduce, alpha=None)
+    reproduce.set_defaults(handler=run_reproduce, alpha=None, destinations=out_destination)
     bench = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
                                 '--recording: what recording costs')
     add_set_option(bench)
@@ -414,7 +444,7 @@ def parser() -> argparse.ArgumentParser:
                        help='instead: how much recording every topic slows a lockstep run')
     bench.add_argument('--runs', type=int, default=5, help='--recording: runs each way')
     bench.add_argument('--out', default='out/bench', help='--recording: output directory')
-    bench.set_defaults(handler=run_bench, alpha=None)
+    bench.set_defaults(handler=run_bench, alpha=None, destinations=bench_destinations)
     bag = commands.add_parser('bag', help='bag tools: info, recover')
     bag_commands = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)
     info = bag_commands.add_parser('info', help='topics, types, counts, duration')
@@ -423,7 +453,8 @@ def parser() -> argparse.ArgumentParser:
     recover = bag_commands.add_parser('recover', help='close the files of a killed recording '
                                       'and write metadata.yaml')
     recover.add_argument('directory')
-    recover.set_defaults(handler=run_bag_recover, alpha=None)
+    recover.set_defaults(handler=run_bag_recover, alpha=None,
+                         destinations=recover_destinations)
     play = commands.add_parser('replay', help='publish a bag as recorded (like ros2 bag play),'
                                ' or --rerun its move through fresh nodes')
     play.add_argument('bag', help='a bag directory or an .mcap file')
@@ -448,11 +479,11 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument('--tolerance', type=float, default=1e-9,
                       help='--rerun: largest command difference that passes (default 1e-9)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
-    play.set_defaults(handler=run_replay, alpha=None)
+    play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
     report = commands.add_parser('report', help='metrics table and figures of bags, overlaid')
     report.add_argument('bags', nargs='+', metavar='BAG')
     report.add_argument('--out', default='out/report', help='output directory')
-    report.set_defaults(handler=run_report, alpha=None)
+    report.set_defaults(handler=run_report, alpha=None, destinations=out_destination)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')
@@ -471,6 +502,8 @@ def main(argv: list[str] | None = None) -> int:
         cli.error(f'--alpha must be in [0, 1], got {args.alpha}')
     from crane_bag.metadata import BagError
     try:
+        for destination in getattr(args, 'destinations', lambda _: [])(args):
+            check_writable(destination)
         return args.handler(args)
     except (ConfigError, InfeasibleTaskError, BagError, ValueError) as error:
         print(f'crane: {error}', file=sys.stderr)

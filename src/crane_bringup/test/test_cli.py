@@ -19,6 +19,15 @@ def repository_config(monkeypatch):
     monkeypatch.setenv('CRANE_CONFIG_DIR', str(CONFIG_DIR))
 
 
+def write_small_bag(path: Path) -> Path:
+    """Write a bag of one command message; return its path."""
+    writer = BagWriter(path)
+    writer.add_topic('/cmd/accel', 'geometry_msgs/msg/AccelStamped', [profile()])
+    writer.write('/cmd/accel', 1, serialize_message(AccelStamped()))
+    writer.close()
+    return path
+
+
 def test_demo_runs_the_graph_and_writes_the_metrics(tmp_path, capsys):
     assert cli.main(['demo', '--out', str(tmp_path)]) == 0
     metrics = json.loads((tmp_path / 'metrics.json').read_text())
@@ -188,10 +197,47 @@ def test_bench_compares_osqp_with_the_reference_solver():
     (['--rerun'], 'holds no crane configuration'),
 ])
 def test_replay_rejects_bad_options_with_the_reason(tmp_path, capsys, options, message):
-    writer = BagWriter(tmp_path / 'bag')
-    writer.add_topic('/cmd/accel', 'geometry_msgs/msg/AccelStamped', [profile()])
-    writer.write('/cmd/accel', 1, serialize_message(AccelStamped()))
-    writer.close()
+    write_small_bag(tmp_path / 'bag')
     assert cli.main(['replay', str(tmp_path / 'bag'), *options,
                      '--out', str(tmp_path / 'out')]) in (1, 2)
     assert message in capsys.readouterr().err
+
+
+def in_tmp(argv: list[str], tmp_path: Path) -> list[str]:
+    """Put the placeholders BAG, OUT and FILE (and paths under them) into tmp_path."""
+    return [str(tmp_path / word) if word.split('/')[0] in ('BAG', 'OUT', 'FILE') else word
+            for word in argv]
+
+
+OUT_COMMANDS = [['run'], ['demo'], ['simulate'], ['reproduce'], ['bench', '--recording'],
+                ['replay', 'BAG', '--rerun'], ['report', 'BAG']]
+
+
+@pytest.mark.parametrize('command', OUT_COMMANDS, ids=lambda argv: '_'.join(argv))
+@pytest.mark.parametrize('out', ['FILE', 'FILE/out'])
+def test_an_out_that_cannot_be_written_is_refused_before_anything_starts(
+        tmp_path, capsys, command, out):
+    # root writes through permission bits: a path whose parent is a file is one that no
+    # user can create (a read-only mount gives the same message with its own reason)
+    write_small_bag(tmp_path / 'BAG')
+    (tmp_path / 'FILE').write_text('kept\n')
+    assert cli.main(in_tmp([*command, '--out', out], tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert f'--out: {tmp_path / out}: ' in error and 'Traceback' not in error
+    assert (tmp_path / 'FILE').read_text() == 'kept\n'
+
+
+@pytest.mark.parametrize('argv, option, place', [
+    (['run', '--out', 'OUT', '--bag', 'FILE/bag'], '--bag', 'FILE/bag'),
+    (['demo', '--out', 'OUT', '--bag', 'FILE/bag'], '--bag', 'FILE/bag'),
+    (['bench', '--json', 'FILE/bench.json'], '--json', 'FILE/bench.json'),
+    (['bench', '--json', 'OUT'], '--json', 'OUT'),          # a directory where a file goes
+])
+def test_every_place_a_command_writes_is_checked_before_it_starts(tmp_path, capsys, argv,
+                                                                  option, place):
+    (tmp_path / 'FILE').write_text('')
+    (tmp_path / 'OUT').mkdir()
+    assert cli.main(in_tmp(argv, tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert f'{option}: {tmp_path / place}: ' in error and 'Traceback' not in error
+    assert list((tmp_path / 'OUT').iterdir()) == []           # no node was started
