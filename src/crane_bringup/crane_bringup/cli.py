@@ -10,6 +10,7 @@ import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import sys
 
 from crane_bringup.destinations import check_writable, Destination
@@ -493,6 +494,34 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status. No traceback reaches the user.
+
+    Bad input is one line on stderr and status 2, before anything starts; a reader that
+    stops early (``./crane bag info BAG | head -1``) ends the command quietly, as it ends
+    cat, with the status of a process stopped by SIGPIPE.
+    """
+    try:
+        status = run_command(argv)
+        sys.stdout.flush()                  # a closed pipe shows here, not at the exit
+        return status
+    except BrokenPipeError:
+        discard_output()
+        return 128 + signal.SIGPIPE
+
+
+def discard_output() -> None:
+    """Point stdout and stderr at /dev/null: Python flushes them again at exit."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            os.dup2(devnull, stream.fileno())
+        except (AttributeError, OSError, ValueError):     # not a file (pytest's capture)
+            pass
+    os.close(devnull)
+
+
+def run_command(argv: list[str] | None) -> int:
+    """Parse, check every place the command writes, run it; bad input is status 2."""
     cli = parser()
     args = cli.parse_args(argv)
     if not hasattr(args, 'handler'):
@@ -508,6 +537,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, InfeasibleTaskError, BagError, ValueError) as error:
         print(f'crane: {error}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise
+    except OSError as error:            # what the checks could not foresee: a full disk
+        print(f'crane: {error.filename or "I/O"}: {error.strerror or error}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

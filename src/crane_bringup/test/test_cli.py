@@ -1,6 +1,10 @@
 import csv
 import json
+import os
 from pathlib import Path
+import signal
+import subprocess
+import sys
 
 from geometry_msgs.msg import AccelStamped
 import pytest
@@ -241,3 +245,26 @@ def test_every_place_a_command_writes_is_checked_before_it_starts(tmp_path, caps
     error = capsys.readouterr().err
     assert f'{option}: {tmp_path / place}: ' in error and 'Traceback' not in error
     assert list((tmp_path / 'OUT').iterdir()) == []           # no node was started
+
+
+@pytest.mark.parametrize('argv', [['bag', 'info', 'BAG'],
+                                  ['simulate', '--controller', 'zv', '--out', 'OUT']])
+def test_output_into_a_closed_pipe_ends_quietly(tmp_path, argv):
+    write_small_bag(tmp_path / 'BAG')
+    reader, writer = os.pipe()
+    os.close(reader)        # the reader is gone before the command writes, as after | head -1
+    try:
+        finished = subprocess.run([sys.executable, '-m', 'crane_bringup.cli',
+                                   *in_tmp(argv, tmp_path)],
+                                  stdout=writer, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(writer)
+    assert finished.stderr == ''
+    assert finished.returncode == 128 + signal.SIGPIPE
+
+
+def test_a_write_that_fails_after_the_checks_is_one_line(tmp_path, capsys):
+    (tmp_path / 'metrics.json').mkdir()          # OUT is writable, but not this file in it
+    assert cli.main(['simulate', '--controller', 'zv', '--out', str(tmp_path)]) == 1
+    error = capsys.readouterr().err
+    assert f'crane: {tmp_path / "metrics.json"}: ' in error and 'Traceback' not in error
