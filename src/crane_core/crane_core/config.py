@@ -510,24 +510,28 @@ def parse_override(text: str) -> tuple[str, Any]:
     return dotted.strip(), value
 
 
-def _read_yaml(path: Path) -> Any:
+def read_yaml(path: Path, loader: type = yaml.SafeLoader) -> Any:
+    """Return the YAML document of ``path``; a ConfigError in one line if it cannot be read."""
     try:
         text = path.read_text()
     except OSError as error:
         raise ConfigError(str(path), '<file>', f'cannot be read: {error.strerror}') from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=loader)
     except yaml.YAMLError as error:
-        raise ConfigError(str(path), '<file>', f'is not valid YAML: {error}') from None
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        what = getattr(error, 'problem', None) or ' '.join(str(error).split())
+        raise ConfigError(str(path), '<file>', f'is not valid YAML: {what}{where}') from None
 
 
 def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
                 overrides: Sequence[str] = ()) -> CraneConfig:
     """Load the base file, apply overlay files in order, then ``section.key=value`` overrides."""
     layers = _Layers()
-    layers.merge(_read_yaml(Path(base)), str(base))
+    layers.merge(read_yaml(Path(base)), str(base))
     for overlay in overlays:
-        document = _read_yaml(Path(overlay))
+        document = read_yaml(Path(overlay))
         if document is not None:
             layers.merge(document, str(overlay))
     for text in overrides:
