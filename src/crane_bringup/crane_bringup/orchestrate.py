@@ -1,11 +1,12 @@
 """``./crane run``: start the node graph as processes, run one move, stop everything.
 
 The nodes run on a private ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and get
-their parameters the ROS way (``--ros-args --params-file``). This process watches the graph
-with a node of its own: it waits until every topic is connected, sends the goal, records the
-ground truth, and computes the core's metrics from it. Processes are stopped one at a time,
-each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL, each after a timeout, also
-on Ctrl-C or when a node dies.
+their parameters the ROS way (``--ros-args --params-file``), ``config/nodes.yaml`` checked
+against the nodes' declarations first: a bad value stops the run before a node starts. This
+process watches the graph with a node of its own: it waits until every topic is connected,
+sends the goal, records the ground truth, and computes the core's metrics from it. Processes
+are stopped one at a time, each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL,
+each after a timeout, also on Ctrl-C or when a node dies.
 """
 
 import ctypes
@@ -25,6 +26,7 @@ from crane_core.config import config_document, CraneConfig
 from crane_core.metrics import compute_metrics
 from crane_core.registry import make_controller
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
+from crane_ros.parameters import check_parameters_file
 
 NODES = ('plant_node', 'sensor_node', 'estimator_node', 'controller_node')
 RECORDER = 'recorder_node'      # optional: the run goes on without it
@@ -173,6 +175,7 @@ class Graph:
     """The node processes of one run and the monitor that watches them (a context manager)."""
 
     def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path):
+        check_parameters_file(nodes_yaml)       # a bad value stops the run before any node
         self.options, self.config = options, config
         os.environ.update(ros_environment(options.domain_id))
         from crane_bringup.monitor import Monitor          # rclpy only for the graph commands

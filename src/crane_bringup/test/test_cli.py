@@ -2,6 +2,7 @@ import csv
 import json
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -268,3 +269,16 @@ def test_a_write_that_fails_after_the_checks_is_one_line(tmp_path, capsys):
     assert cli.main(['simulate', '--controller', 'zv', '--out', str(tmp_path)]) == 1
     error = capsys.readouterr().err
     assert f'crane: {tmp_path / "metrics.json"}: ' in error and 'Traceback' not in error
+
+
+def test_a_bad_node_parameter_stops_the_run_before_any_node_starts(tmp_path, monkeypatch,
+                                                                   capsys):
+    config = tmp_path / 'config'
+    shutil.copytree(CONFIG_DIR, config)
+    nodes = config / 'nodes.yaml'
+    nodes.write_text(nodes.read_text().replace('estimate_timeout: 0.3 ', 'estimate_timeout: 20.0'))
+    monkeypatch.setenv('CRANE_CONFIG_DIR', str(config))
+    assert cli.main(['run', '--out', str(tmp_path / 'run')]) == 2
+    error = capsys.readouterr().err
+    assert f'{nodes}: /**/crane_controller: estimate_timeout: ' in error
+    assert 'Traceback' not in error and not (tmp_path / 'run').exists()

@@ -5,6 +5,7 @@ import yaml
 
 from crane_bringup.orchestrate import GraphError, params_file, RunOptions
 from crane_core.config import load_config
+from crane_ros.parameters import check_parameters_file
 
 CONFIG = Path(__file__).resolve().parents[3] / 'config'
 
@@ -34,3 +35,10 @@ def test_a_controller_faster_than_the_sensors_is_refused(tmp_path):
     config = load_config(CONFIG / 'crane.yaml', overrides=['sensing.period=0.01'])
     with pytest.raises(GraphError, match='sensing.period'):
         params_file(options(tmp_path, 'eem'), config)
+
+
+@pytest.mark.parametrize('controller', ['mpc', 'eem', 'zvd'])
+def test_the_run_parameters_are_what_the_nodes_declare(tmp_path, config, controller):
+    run = options(tmp_path, controller)
+    run.bag = tmp_path / 'bag'
+    check_parameters_file(params_file(run, config))

@@ -25,35 +25,24 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from crane_core.config import ConfigError
 from crane_core.controller import command_pair, config_for_goal, InfeasibleTaskError, SafeStop
 from crane_core.registry import CONTROLLER_NAMES, make_controller
 from crane_ros.messages import (full_state, goal_of, JOINTS, LATCHED_QOS, NEWEST_QOS,
                                 RELIABLE_QOS, SampleClock)
-from crane_ros.runtime import (describe, load_crane_config, main_for, MeasuredParameters,
+from crane_ros.runtime import (declare, load_crane_config, main_for, MeasuredParameters,
                                steady_clock)
 
 
 class ControllerNode(Node):
+    NAME = 'crane_controller'
 
     def __init__(self):
-        super().__init__('crane_controller')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
-        self.controller_type = self.declare_parameter(
-            'controller_type', 'mpc',
-            describe(f'the controller: one of {", ".join(CONTROLLER_NAMES)}')).value
-        self.alpha = self.declare_parameter(
-            'alpha', self.config.mpc.alpha,
-            describe('weight of energy against max swing in J, eq. (27)', 0.0, 1.0)).value
-        self.estimate_timeout = self.declare_parameter(
-            'estimate_timeout', 0.3,
-            describe('realtime: no estimate received for this long stops the crane [s]',
-                     0.001, 10.0)).value
-        self.mode = self.declare_parameter(
-            'mode', 'lockstep', describe('lockstep or realtime', read_only=True)).value
-        if self.controller_type not in CONTROLLER_NAMES:
-            raise ConfigError(self.get_name(), 'controller_type',
-                              f'must be one of {CONTROLLER_NAMES}, got {self.controller_type!r}')
+        self.controller_type = declare(self, 'controller_type', 'mpc')
+        self.alpha = declare(self, 'alpha', self.config.mpc.alpha)
+        self.estimate_timeout = declare(self, 'estimate_timeout', 0.3)
+        self.mode = declare(self, 'mode', 'lockstep')
         self.add_on_set_parameters_callback(self._check_parameters)
         self.clock = SampleClock(self.config.timing.t_0)
         self.controller = None          # the running move's controller

@@ -23,27 +23,20 @@ from sensor_msgs.msg import JointState
 from crane_core.sensing import Measurement, StateEstimator
 from crane_ros.messages import (all_finite, EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 JOINTS, MEASUREMENT_QOS, RELIABLE_QOS, SampleClock)
-from crane_ros.runtime import describe, Health, load_crane_config, main_for, MeasuredParameters
+from crane_ros.runtime import declare, Health, load_crane_config, main_for, MeasuredParameters
 
 
 class EstimatorNode(Node):
+    NAME = 'crane_estimator'
 
     def __init__(self):
-        super().__init__('crane_estimator')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
         t_0 = self.config.timing.t_0
         self.clock = SampleClock(t_0)
-        delay = self.declare_parameter(
-            'measurement_delay', self.config.sensing.delay,
-            describe('time from acquisition to arrival of a measurement [s]', 0.0, 1.0,
-                     read_only=True)).value
-        command_period = self.declare_parameter(
-            'command_period', self.config.timing.t_c,
-            describe('period of the commands [s]', 1e-4, 10.0, read_only=True)).value
-        self.wait_for_commands = self.declare_parameter(
-            'wait_for_commands', True,
-            describe("hold a measurement until its interval's command has arrived",
-                     read_only=True)).value
+        delay = declare(self, 'measurement_delay', self.config.sensing.delay)
+        command_period = declare(self, 'command_period', self.config.timing.t_c)
+        self.wait_for_commands = declare(self, 'wait_for_commands', True)
         self.delay_samples = round(delay / t_0)
         self.samples_per_command = round(command_period / t_0)
         self.filter = StateEstimator(self.config)

@@ -21,11 +21,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from crane_core.config import ConfigError
 from crane_core.simulation import SimulatedCrane
 from crane_ros.messages import (all_finite, joint_state, LATCHED_QOS, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
-from crane_ros.runtime import (describe, Health, load_crane_config, main_for, steady_clock,
+from crane_ros.runtime import (declare, Health, load_crane_config, main_for, steady_clock,
                                stop_requested)
 
 HEARTBEAT_S = 0.2
@@ -33,31 +32,16 @@ CLOCK_PERIOD_S = 0.01      # /clock, actuating_force and disturbance: 100 Hz of 
 
 
 class PlantNode(Node):
+    NAME = 'crane_plant'
 
     def __init__(self):
-        super().__init__('crane_plant')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
         timing = self.config.timing
-        self.mode = self.declare_parameter(
-            'mode', 'lockstep', describe('lockstep or realtime', read_only=True)).value
-        self.command_input = self.declare_parameter(
-            'command_input', 'acceleration',
-            describe('acceleration (cmd/accel, through the drive) or force (cmd/force)',
-                     read_only=True)).value
-        command_period = self.declare_parameter(
-            'command_period', timing.t_c,
-            describe('period of the commands [s], a whole multiple of t_0', 1e-4, 10.0,
-                     read_only=True)).value
-        self.command_timeout = self.declare_parameter(
-            'command_timeout', 0.5,
-            describe('realtime: zero force after this long without a command [s]',
-                     0.001, 60.0)).value
-        for name, value, allowed in (('mode', self.mode, ('lockstep', 'realtime')),
-                                     ('command_input', self.command_input,
-                                      ('acceleration', 'force'))):
-            if value not in allowed:
-                raise ConfigError(self.get_name(), name,
-                                  f'must be one of {allowed}, got {value!r}')
+        self.mode = declare(self, 'mode', 'lockstep')
+        self.command_input = declare(self, 'command_input', 'acceleration')
+        command_period = declare(self, 'command_period', timing.t_c)
+        self.command_timeout = declare(self, 'command_timeout', 0.5)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.samples_per_command = round(command_period / timing.t_0)
         self.samples_per_clock = round(CLOCK_PERIOD_S / timing.t_0)

@@ -18,12 +18,10 @@ writes them to ``metrics.json`` in the bag directory.
 import json
 import os
 from pathlib import Path
-import sys
 import threading
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.experimental import EventsExecutor
@@ -32,14 +30,14 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from crane_bag.metadata import BagError
-from crane_bag.writer import BagWriter, COMPRESSIONS
+from crane_bag.writer import BagWriter
 from crane_core.config import ConfigError
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.metrics import MoveMetrics
 from crane_core.simulation import LostSamplesError
 from crane_ros.messages import goal_of, ground_truth, RELIABLE_QOS, SampleClock
-from crane_ros.runtime import (describe, load_crane_config, SPIN_TIMEOUT_S, steady_clock,
-                               stop_on_signals)
+from crane_ros.runtime import (bad_input_exits, declare, load_crane_config, SPIN_TIMEOUT_S,
+                               steady_clock, stop_on_signals)
 from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
                               recording_qos)
 
@@ -51,37 +49,22 @@ DRAIN_MAX_S = 2.0          # ... or this long at most, if the publishers carry o
 
 
 class RecorderNode(Node):
+    NAME = 'crane_recorder'
 
     def __init__(self):
-        super().__init__('crane_recorder')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
-        strings = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-                                      description='topics to record (relative or absolute)')
-        names = self.declare_parameter('topics', RECORDED_BY_DEFAULT, strings).value
-        bag = self.declare_parameter('bag', '', describe(
-            'the bag directory to write (must not exist, or be empty)', read_only=True)).value
-        compression = self.declare_parameter('compression', 'zstd', describe(
-            f'chunk compression: {", ".join(COMPRESSIONS)}', read_only=True)).value
-        max_bytes = self.declare_parameter('max_bag_size', 0, describe(
-            'split to a new file at this size [bytes]; 0: never', read_only=True)).value
-        max_duration = self.declare_parameter('max_bag_duration', 0.0, describe(
-            'split to a new file after this long [s]; 0: never', 0.0, 1e6, True)).value
-        flush_period = self.declare_parameter('flush_period', 0.5, describe(
-            'write what was received to the file this often [s]', 0.01, 1.0, True)).value
-        self.niceness = self.declare_parameter('niceness', 5, describe(
-            'niceness of the thread that writes the bag (0-19): the control loop comes first',
-            read_only=True)).value
-        run_info = {key: str(self.declare_parameter(key, '', describe(
-            f'{key} of the recorded run, kept in the bag', read_only=True)).value)
-            for key in ('controller_type', 'mode', 'config_yaml')}
+        names = declare(self, 'topics', RECORDED_BY_DEFAULT)
+        bag = declare(self, 'bag', '')
+        compression = declare(self, 'compression', 'zstd')
+        max_bytes = declare(self, 'max_bag_size', 0)
+        max_duration = declare(self, 'max_bag_duration', 0.0)
+        flush_period = declare(self, 'flush_period', 0.5)
+        self.niceness = declare(self, 'niceness', 5)
+        run_info = {key: declare(self, key, '')
+                    for key in ('controller_type', 'mode', 'config_yaml')}
         if not bag:
-            raise ConfigError(self.get_name(), 'bag', 'parameter is empty')
-        if not 0 <= self.niceness <= 19:
-            raise ConfigError(self.get_name(), 'niceness',
-                              f'must be in 0..19, got {self.niceness}')
-        if compression not in COMPRESSIONS:
-            raise ConfigError(self.get_name(), 'compression',
-                              f'must be one of {", ".join(COMPRESSIONS)}, got {compression!r}')
+            raise ConfigError('--ros-args', 'bag', 'parameter is empty')
         self.directory = Path(bag)
         self.topics = {self.resolve_topic_name(name): None for name in names}
         self.received = self.dropped = 0
@@ -241,29 +224,28 @@ def main() -> None:
     rclpy's own handlers would shut the context down at once and drop the queued messages
     (rosbag2 #1397), so the signals only set a flag here.
     """
-    stop = stop_on_signals()
     node = executor = None
-    try:
-        node = RecorderNode()
-        # Only this thread yields to the control loop: the middleware's receive threads keep
-        # their priority and queue what arrives meanwhile, so best-effort data is not dropped.
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), node.niceness)
-        # the C++ events executor: less CPU per message than rclpy's Python executors
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        node.drain(executor)
-    except ConfigError as error:
-        print(f'RecorderNode: {error}', file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.finish()
-            if executor is not None:
-                executor.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with bad_input_exits(RecorderNode.NAME):
+        stop = stop_on_signals()
+        try:
+            node = RecorderNode()
+            # Only this thread yields to the control loop: the middleware's receive threads
+            # keep their priority and queue what arrives meanwhile, so best-effort data is not
+            # dropped.
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), node.niceness)
+            # the C++ events executor: less CPU per message than rclpy's Python executors
+            executor = EventsExecutor()
+            executor.add_node(node)
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            node.drain(executor)
+        finally:
+            if node is not None:
+                node.finish()
+                if executor is not None:
+                    executor.shutdown()
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

@@ -1,26 +1,34 @@
-"""What every crane node shares: the configuration parameters, descriptors and main()."""
+"""What every crane node shares: the configuration parameters, their declaration, main()."""
 
+from contextlib import contextmanager
 import faulthandler
+from pathlib import Path
+import re
 import signal
 import sys
 import threading
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.plant import ParameterSchedule
+from crane_ros.parameters import check_parameters_file, NODE_PARAMETERS, SHARED
 
 SPIN_TIMEOUT_S = 0.1       # how soon a stop signal is seen
 DELIVERY_WAIT_S = 3.0      # at a stop: how long the readers may take to acknowledge the last data
 _STOP = threading.Event()  # set by SIGINT and SIGTERM once stop_on_signals has run
+RCLError = rclpy_implementation.RCLError
 
 
 def steady_clock() -> Clock:
@@ -75,31 +83,69 @@ class MeasuredParameters:
         return plant
 
 
-def describe(text: str, low: float | None = None, high: float | None = None,
-             read_only: bool = False) -> ParameterDescriptor:
-    """Return a descriptor with a description and, for a number, the range rclpy enforces."""
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high,
-                                                              step=0.0)]
-    return descriptor
+def declare(node: Node, name: str, default):
+    """Declare the node's parameter ``name`` as NODE_PARAMETERS has it; return its value.
+
+    rclpy enforces the type and the range (InvalidParameter*Exception); the choices are
+    checked here, a ConfigError naming the parameter and the ROS arguments that gave it.
+    """
+    spec = NODE_PARAMETERS[node.NAME].get(name) or SHARED[name]
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    if spec.kind is list:
+        descriptor.type = ParameterType.PARAMETER_STRING_ARRAY
+    if spec.low is not None and spec.kind is float:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=spec.low, to_value=spec.high, step=0.0)]
+    elif spec.low is not None:
+        descriptor.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high,
+                                                 step=1)]
+    value = node.declare_parameter(name, default, descriptor).value
+    reason = spec.problem(value)
+    if reason:
+        raise ConfigError('--ros-args', name, reason)
+    return value
 
 
 def load_crane_config(node: Node) -> CraneConfig:
     """Declare the config-file parameters and load the core's typed config from them once."""
-    config_file = node.declare_parameter(
-        'config_file', '', describe('path of config/crane.yaml', read_only=True)).value
-    scenario = node.declare_parameter(
-        'scenario_file', '', describe('a scenario YAML laid over it, or empty',
-                                      read_only=True)).value
-    overrides = node.declare_parameter(
-        'overrides', [''], ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description='section.key=value overrides, applied last')).value
+    config_file = declare(node, 'config_file', '')
+    scenario = declare(node, 'scenario_file', '')
+    overrides = declare(node, 'overrides', [''])
     if not config_file:
-        raise ConfigError(node.get_name(), 'config_file', 'parameter is empty')
+        raise ConfigError('--ros-args', 'config_file', 'parameter is empty')
     return load_config(config_file, [scenario] if scenario else [],
                        [text for text in overrides if text])
+
+
+def parameter_files(argv: list[str]) -> list[Path]:
+    """Return the ``--params-file`` paths among the ROS arguments of ``argv``, in order."""
+    files, in_ros_args = [], False
+    for word, following in zip(argv, [*argv[1:], None]):
+        if word in ('--ros-args', '--'):
+            in_ros_args = word == '--ros-args'
+        elif in_ros_args and word == '--params-file' and following is not None:
+            files.append(Path(following))
+    return files
+
+
+@contextmanager
+def bad_input_exits(name: str):
+    """Print a bad parameter or configuration as one line, ``name: reason``, and exit 2.
+
+    Before the block, the parameters files of the command line are checked for the node
+    ``name`` (rcl would fail on them with a traceback, or ignore a misspelt parameter).
+    rclpy's own rejections (a -p value out of range) are caught too.
+    """
+    try:
+        for path in parameter_files(sys.argv):
+            check_parameters_file(path, name)
+        yield
+    except ConfigError as error:
+        print(f'{name}: {error}', file=sys.stderr)
+        sys.exit(2)
+    except ParameterException as error:
+        print(f'{name}: --ros-args: {" ".join(str(error).split())}', file=sys.stderr)
+        sys.exit(2)
 
 
 def stop_on_signals() -> threading.Event:
@@ -110,7 +156,12 @@ def stop_on_signals() -> threading.Event:
     invalid") and the node exits 1. A flag lets the node finish the callback it is in and
     stop between callbacks (ROS-FACTS: full control).
     """
-    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as error:         # the ROS arguments: a params file rcl cannot read
+        reason = re.sub(r', at \S+:\d+', '', str(error)).removeprefix(
+            'failed to initialize rcl: ')
+        raise ConfigError('rcl', '--ros-args', ' '.join(reason.split())) from None
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: _STOP.set())
     # A node still running at SIGTERM did not stop at SIGINT (./crane run escalates 5 s
@@ -143,21 +194,22 @@ def deliver_published(node: Node) -> None:
 
 
 def main_for(node_class) -> None:
-    """Run one node until SIGINT or SIGTERM, then clean up (STYLE.md, sec. 3)."""
-    stop = stop_on_signals()
-    executor = EventsExecutor()     # C++: less CPU per message than the Python executors
+    """Run one node until SIGINT or SIGTERM, then clean up (STYLE.md, sec. 3).
+
+    A bad parameter or configuration is one line on stderr and exit status 2.
+    """
     node = None
-    try:
-        node = node_class()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        deliver_published(node)
-    except ConfigError as error:
-        print(f'{node_class.__name__}: {error}', file=sys.stderr)
-        sys.exit(2)
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with bad_input_exits(node_class.NAME):
+        stop = stop_on_signals()
+        executor = EventsExecutor()     # C++: less CPU per message than the Python executors
+        try:
+            node = node_class()
+            executor.add_node(node)
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            deliver_published(node)
+        finally:
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()

@@ -20,9 +20,10 @@ from crane_ros.runtime import Health, load_crane_config, main_for
 
 
 class SensorNode(Node):
+    NAME = 'crane_sensors'
 
     def __init__(self):
-        super().__init__('crane_sensors')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
         self.clock = SampleClock(self.config.timing.t_0)
         self.model = SensorModel(self.config)

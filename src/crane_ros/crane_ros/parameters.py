@@ -1,0 +1,186 @@
+"""Every node's parameters in one table, and a parameters file checked against it.
+
+The nodes declare their parameters from ``NODE_PARAMETERS`` (type, range, choices,
+description), and the same table checks a file in the ros__parameters layout before rcl
+reads it: ``./crane run`` checks ``config/nodes.yaml`` before it starts a node, and each node
+checks the files it is given before ``rclpy.init``. rcl and rclpy would reject the same bad
+value, but with a traceback and without the file; a misspelt parameter they would ignore.
+An error names the file, the node's section, the parameter and the reason::
+
+    config/nodes.yaml: /**/crane_controller: estimate_timeout: must be in [0.001, 10.0], got 20.0
+
+This module imports no ROS package: ``./crane`` checks the file before ROS is loaded.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+import re
+from typing import Any, Iterator, Mapping
+
+import yaml
+
+from crane_bag.writer import COMPRESSIONS
+from crane_core.config import ConfigError, read_yaml
+from crane_core.registry import CONTROLLER_NAMES
+
+MODES = ('lockstep', 'realtime')
+LAYOUT = 'NODE: {ros__parameters: {NAME: VALUE}}'
+KIND_NAMES = {float: 'a floating-point number (with a point: 1.0, not 1)', int: 'a whole number',
+              bool: 'true or false', str: 'a string', list: 'a list of strings'}
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: its description, type (``list``: of strings), range or choices."""
+
+    description: str
+    kind: type
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    def problem(self, value: Any) -> str | None:
+        """Say why a node would reject ``value`` (rclpy for its type and range), or None."""
+        if not self.takes(value):
+            return f'must be {KIND_NAMES[self.kind]}, got {value!r}'
+        if self.low is not None and not self.low <= value <= self.high:
+            return f'must be in [{self.low}, {self.high}], got {value!r}'
+        if self.choices and value not in self.choices:
+            return f'must be one of {", ".join(self.choices)}, got {value!r}'
+        return None
+
+    def takes(self, value: Any) -> bool:
+        """Say whether ``value`` has the parameter's type, as rclpy sees it (1 is no double)."""
+        if self.kind is list:
+            return isinstance(value, list) and all(isinstance(x, str) for x in value)
+        return isinstance(value, self.kind) and isinstance(value, bool) == (self.kind is bool)
+
+
+# declared by every crane node (runtime.load_crane_config), and by rclpy on every node
+SHARED = {
+    'config_file': Spec('path of config/crane.yaml', str, read_only=True),
+    'scenario_file': Spec('a scenario YAML laid over it, or empty', str, read_only=True),
+    'overrides': Spec('section.key=value overrides, applied last', list, read_only=True),
+    'use_sim_time': Spec('take time from /clock', bool),
+    'start_type_description_service': Spec("rclpy's type description service", bool,
+                                           read_only=True),
+}
+NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
+    'crane_plant': {
+        'mode': Spec('lockstep or realtime', str, choices=MODES, read_only=True),
+        'command_input': Spec('acceleration (cmd/accel, through the drive) or force '
+                              '(cmd/force)', str, choices=('acceleration', 'force'),
+                              read_only=True),
+        'command_period': Spec('period of the commands [s], a whole multiple of t_0', float,
+                               1e-4, 10.0, read_only=True),
+        'command_timeout': Spec('realtime: zero force after this long without a command [s]',
+                                float, 0.001, 60.0),
+    },
+    'crane_sensors': {},
+    'crane_estimator': {
+        'measurement_delay': Spec('time from acquisition to arrival of a measurement [s]',
+                                  float, 0.0, 1.0, read_only=True),
+        'command_period': Spec('period of the commands [s]', float, 1e-4, 10.0,
+                               read_only=True),
+        'wait_for_commands': Spec("hold a measurement until its interval's command has "
+                                  'arrived', bool, read_only=True),
+    },
+    'crane_controller': {
+        'controller_type': Spec(f'the controller: one of {", ".join(CONTROLLER_NAMES)}', str,
+                                choices=CONTROLLER_NAMES),
+        'alpha': Spec('weight of energy against max swing in J, eq. (27)', float, 0.0, 1.0),
+        'estimate_timeout': Spec('realtime: no estimate received for this long stops the '
+                                 'crane [s]', float, 0.001, 10.0),
+        'mode': Spec('lockstep or realtime', str, choices=MODES, read_only=True),
+    },
+    'crane_recorder': {
+        'topics': Spec('topics to record (relative or absolute)', list, read_only=True),
+        'bag': Spec('the bag directory to write (must not exist, or be empty)', str,
+                    read_only=True),
+        'compression': Spec(f'chunk compression: {", ".join(COMPRESSIONS)}', str,
+                            choices=tuple(COMPRESSIONS), read_only=True),
+        'max_bag_size': Spec('split to a new file at this size [bytes]; 0: never', int,
+                             read_only=True),
+        'max_bag_duration': Spec('split to a new file after this long [s]; 0: never', float,
+                                 0.0, 1e6, read_only=True),
+        'flush_period': Spec('write what was received to the file this often [s]', float,
+                             0.01, 1.0, read_only=True),
+        'niceness': Spec('niceness of the thread that writes the bag: the control loop comes '
+                         'first', int, 0, 19, read_only=True),
+        **{key: Spec(f'{key} of the recorded run, kept in the bag', str, read_only=True)
+           for key in ('controller_type', 'mode', 'config_yaml')},
+    },
+}
+
+
+class RclLoader(yaml.SafeLoader):
+    """YAML as rcl reads a parameters file: 1e-3 is a number there (PyYAML 1.1 needs 1.0e-3)."""
+
+
+RclLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float', re.compile(r'^[-+]?[0-9]+(\.[0-9]*)?[eE][-+]?[0-9]+$'),
+    list('-+0123456789'))
+
+
+def _sections(document: Any, path: Path, prefix: str = '') -> Iterator[tuple[str, dict]]:
+    """Yield (node key, {parameter: value}) of the file, walking namespaces as rcl does."""
+    if not isinstance(document, Mapping):
+        raise ConfigError(str(path), prefix or '<top level>', f'must be a mapping: {LAYOUT}')
+    for key, body in document.items():
+        if key == 'ros__parameters' and prefix:
+            if not isinstance(body, Mapping):
+                raise ConfigError(f'{path}: {prefix}', key, 'must be a mapping of parameters')
+            yield prefix, dict(_flattened(body))
+        elif isinstance(body, Mapping) and key != 'ros__parameters':
+            yield from _sections(body, path, f'{prefix}/{str(key).lstrip("/")}' if prefix
+                                 else str(key))
+        else:
+            raise ConfigError(f'{path}: {prefix}' if prefix else str(path), str(key),
+                              f'is outside the ros__parameters layout ({LAYOUT})')
+
+
+def _flattened(body: Mapping, prefix: str = '') -> Iterator[tuple[str, Any]]:
+    """Yield the parameters of a ros__parameters mapping, nested names joined by dots."""
+    for key, value in body.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            yield from _flattened(value, f'{name}.')
+        else:
+            yield name, value
+
+
+def nodes_of(node_key: str) -> list[str]:
+    """Return the crane nodes a section key matches (``/**/crane_plant``, ``/**``, ...)."""
+    name = node_key.rstrip('/').rsplit('/', 1)[-1]
+    return list(NODE_PARAMETERS) if name in ('*', '**') else \
+        [name] if name in NODE_PARAMETERS else []
+
+
+def check_parameters_file(path: Path, node: str | None = None) -> None:
+    """Raise ConfigError for the first value of ``path`` that ``node`` would reject.
+
+    With ``node`` None the file is checked for every crane node: a section that matches
+    none of them, or a parameter that none of them declares, is an error too. With a node,
+    only what it reads is checked (and the layout, which rcl reads for every node).
+    """
+    document = read_yaml(path, RclLoader)
+    if document is None:
+        return
+    for node_key, values in _sections(document, path):
+        targets = nodes_of(node_key)
+        if node is None and not targets:
+            raise ConfigError(str(path), node_key,
+                              f'matches no crane node (known: {", ".join(NODE_PARAMETERS)})')
+        readers = [name for name in targets if node in (None, name)]
+        known = {*SHARED, *(name for reader in readers for name in NODE_PARAMETERS[reader])}
+        for name, value in values.items():
+            # a parameter of a section for all nodes may be another node's
+            if name not in known and readers and (node is None or len(targets) == 1):
+                raise ConfigError(f'{path}: {node_key}', name,
+                                  f'no such parameter (known: {", ".join(sorted(known))})')
+            for reader in readers:
+                spec = NODE_PARAMETERS[reader].get(name) or SHARED.get(name)
+                reason = spec.problem(value) if spec else None
+                if reason:
+                    raise ConfigError(f'{path}: {node_key}', name, reason)
