@@ -65,7 +65,7 @@ def test_a_recorded_run_opens_with_rosbags_and_reruns_to_the_same_commands(
     instants = {clock.sample(deserialize_message(m.data, AccelStamped).header.stamp)
                 for m in Bag(bag).messages(['/cmd/accel'])}          # some said twice
     assert not same.missing and same.beyond_the_bag <= 1          # the sensor stopped first
-    assert same.compared + same.beyond_the_bag == len(instants)
+    assert same.compared + same.beyond_the_bag + same.after_the_move == len(instants)
     assert same.within(1e-9) and same.lost_from is None
     changed = rerun(Bag(bag), None, ['mpc.alpha=1'], tmp_path / 'rerun_alpha')
     assert changed.compared == same.compared

@@ -13,6 +13,7 @@ import shutil
 import signal
 import sys
 
+from crane_bringup.destinations import check_writable, Destination
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.controller import InfeasibleTaskError
 from crane_core.metrics import compute_metrics
@@ -186,13 +187,18 @@ def valid_namespace(namespace: str) -> str:
     return namespace
 
 
+def bag_of(args: argparse.Namespace) -> Path | None:
+    """Return the bag a graph run records into: --bag, else OUT/bag; None with --no-bag."""
+    return None if args.no_bag else Path(args.bag) if args.bag else Path(args.out) / 'bag'
+
+
 def run_graph(args: argparse.Namespace) -> int:
     from crane_bringup import orchestrate
     namespace = valid_namespace(args.namespace)
     config = load(args.scenario, with_alpha(args))
     start_controller(args.controller, config, None, (0.0, 0.0, 0.0, 0.0))  # the goal check
     out = Path(args.out)
-    bag = None if args.no_bag else Path(args.bag) if args.bag else out / 'bag'
+    bag = bag_of(args)
     if bag is not None and bag.exists():
         if args.bag:
             raise ConfigError('--bag', args.bag, 'exists: a bag is never written over')
@@ -309,6 +315,9 @@ def run_replay(args: argparse.Namespace) -> int:
         if result.lost_from is not None:
             print(f'  the bag lost measurements  from sample {result.lost_from} (a best-effort '
                   'sensor, or a recorder too far behind): the re-run stops there')
+        if result.after_the_move:
+            print(f'  after the move             {result.after_the_move} (after its hold window: '
+                  'not compared)')
         if result.beyond_the_bag:
             print(f'  beyond the bag             {result.beyond_the_bag} (their measurements '
                   'were not recorded)')
@@ -397,6 +406,30 @@ def run_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def out_destination(args: argparse.Namespace) -> list[Destination]:
+    return [Destination('--out', Path(args.out))]
+
+
+def graph_destinations(args: argparse.Namespace) -> list[Destination]:
+    """OUT, and the bag: the recorder writes it, so a bad one would go unnoticed till the end."""
+    bag = bag_of(args)
+    return [*out_destination(args),
+            *([Destination('--bag' if args.bag else '--out', bag)] if bag else [])]
+
+
+def bench_destinations(args: argparse.Namespace) -> list[Destination]:
+    return [*([Destination('--json', Path(args.json), directory=False)] if args.json else []),
+            *(out_destination(args) if args.recording else [])]
+
+
+def rerun_destinations(args: argparse.Namespace) -> list[Destination]:
+    return out_destination(args) if args.rerun else []
+
+
+def recover_destinations(args: argparse.Namespace) -> list[Destination]:
+    return [Destination('DIRECTORY', Path(args.directory))]
+
+
 def add_set_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--set', action='append', default=[], metavar='SECTION.KEY=VALUE',
                         help='override one configuration value (repeatable)')
@@ -426,11 +459,11 @@ def parser() -> argparse.ArgumentParser:
     add_run_options(demo, 'out/demo')
     add_bag_options(demo)
     demo.set_defaults(handler=run_graph, controller='mpc', scenario='nominal', mode='lockstep',
-                      alpha=0.01, namespace='')
+                      alpha=0.01, namespace='', destinations=graph_destinations)
     sim = commands.add_parser('simulate', help='one batch closed-loop run, no ROS')
     sim.add_argument('--controller', choices=CONTROLLER_NAMES, default='mpc')
     add_run_options(sim, 'out/simulate')
-    sim.set_defaults(handler=run_batch)
+    sim.set_defaults(handler=run_batch, destinations=out_destination)
     graph = commands.add_parser('run', help='one move through the ROS 2 node graph')
     graph.add_argument('--controller', choices=CONTROLLER_NAMES, default='mpc')
     graph.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
@@ -438,11 +471,11 @@ def parser() -> argparse.ArgumentParser:
                        help="the crane's namespace, as /crane1 (its topics are relative)")
     add_run_options(graph, 'out/run')
     add_bag_options(graph)
-    graph.set_defaults(handler=run_graph)
+    graph.set_defaults(handler=run_graph, destinations=graph_destinations)
     reproduce = commands.add_parser('reproduce', help='Sec. 5 of the paper, ours beside theirs')
     add_set_option(reproduce)
     reproduce.add_argument('--out', default='out/reproduce', help='output directory')
-    reproduce.set_defaults(handler=run_reproduce, alpha=None)
+    reproduce.set_defaults(handler=run_reproduce, alpha=None, destinations=out_destination)
     bench = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
                                 '--recording: what recording costs')
     add_set_option(bench)
@@ -451,7 +484,7 @@ def parser() -> argparse.ArgumentParser:
                        help='instead: how much recording every topic slows a lockstep run')
     bench.add_argument('--runs', type=int, default=5, help='--recording: runs each way')
     bench.add_argument('--out', default='out/bench', help='--recording: output directory')
-    bench.set_defaults(handler=run_bench, alpha=None)
+    bench.set_defaults(handler=run_bench, alpha=None, destinations=bench_destinations)
     bag = commands.add_parser('bag', help='bag tools: info, recover')
     bag_commands = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)
     info = bag_commands.add_parser('info', help='topics, types, counts, duration')
@@ -460,7 +493,8 @@ def parser() -> argparse.ArgumentParser:
     recover = bag_commands.add_parser('recover', help='write what is intact in a damaged or '
                                       'cut-off bag DIR into a new bag DIR-recovered')
     recover.add_argument('directory')
-    recover.set_defaults(handler=run_bag_recover, alpha=None)
+    recover.set_defaults(handler=run_bag_recover, alpha=None,
+                         destinations=recover_destinations)
     play = commands.add_parser('replay', help='publish a bag as recorded (like ros2 bag play),'
                                ' or --rerun its move through fresh nodes')
     play.add_argument('bag', help='a bag directory or an .mcap file')
@@ -485,11 +519,11 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument('--tolerance', type=float, default=1e-9,
                       help='--rerun: largest command difference that passes (default 1e-9)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
-    play.set_defaults(handler=run_replay, alpha=None)
+    play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
     report = commands.add_parser('report', help='metrics table and figures of bags, overlaid')
     report.add_argument('bags', nargs='+', metavar='BAG')
     report.add_argument('--out', default='out/report', help='output directory')
-    report.set_defaults(handler=run_report, alpha=None)
+    report.set_defaults(handler=run_report, alpha=None, destinations=out_destination)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')
@@ -499,6 +533,34 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status. No traceback reaches the user.
+
+    Bad input is one line on stderr and status 2, before anything starts; a reader that
+    stops early (``./crane bag info BAG | head -1``) ends the command quietly, as it ends
+    cat, with the status of a process stopped by SIGPIPE.
+    """
+    try:
+        status = run_command(argv)
+        sys.stdout.flush()                  # a closed pipe shows here, not at the exit
+        return status
+    except BrokenPipeError:
+        discard_output()
+        return 128 + signal.SIGPIPE
+
+
+def discard_output() -> None:
+    """Point stdout and stderr at /dev/null: Python flushes them again at exit."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            os.dup2(devnull, stream.fileno())
+        except (AttributeError, OSError, ValueError):     # not a file (pytest's capture)
+            pass
+    os.close(devnull)
+
+
+def run_command(argv: list[str] | None) -> int:
+    """Parse, check every place the command writes, run it; bad input is status 2."""
     cli = parser()
     args = cli.parse_args(argv)
     if not hasattr(args, 'handler'):
@@ -508,10 +570,17 @@ def main(argv: list[str] | None = None) -> int:
         cli.error(f'--alpha must be in [0, 1], got {args.alpha}')
     from crane_bag.metadata import BagError
     try:
+        for destination in getattr(args, 'destinations', lambda _: [])(args):
+            check_writable(destination)
         return args.handler(args)
     except (ConfigError, InfeasibleTaskError, BagError, ValueError) as error:
         print(f'crane: {error}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise
+    except OSError as error:            # what the checks could not foresee: a full disk
+        print(f'crane: {error.filename or "I/O"}: {error.strerror or error}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

@@ -163,8 +163,11 @@ class Monitor(SpunNode):
         return errors[-1] if errors else None
 
     def foreign_nodes(self) -> list[str]:
-        """Name the nodes on the domain that are not this graph's: another program's, or a
-        second crane's (a crane node name seen twice in one namespace)."""
+        """Name the nodes on the domain that are not this graph's.
+
+        Another program's, or a second crane's (a crane node name seen twice in one
+        namespace).
+        """
         seen = Counter(self.node.get_node_names_and_namespaces())
         return sorted(f'{namespace.rstrip("/")}/{name}' for (name, namespace), count
                       in seen.items() if not name.startswith('crane_') or count > 1)

@@ -1,11 +1,12 @@
 """``./crane run``: start the node graph as processes, run one move, stop everything.
 
 The nodes run on a private ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and get
-their parameters the ROS way (``--ros-args --params-file``). This process watches the graph
-with a node of its own: it waits until every topic is connected, sends the goal, records the
-ground truth, and computes the core's metrics from it. Processes are stopped one at a time,
-each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL, each after a timeout, also
-on Ctrl-C or when a node dies.
+their parameters the ROS way (``--ros-args --params-file``), ``config/nodes.yaml`` checked
+against the nodes' declarations first: a bad value stops the run before a node starts. This
+process watches the graph with a node of its own: it waits until every topic is connected,
+sends the goal, records the ground truth, and computes the core's metrics from it. Processes
+are stopped one at a time, each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL,
+each after a timeout, also on Ctrl-C or when a node dies.
 """
 
 from contextlib import contextmanager
@@ -28,6 +29,7 @@ from crane_core.config import config_document, CraneConfig
 from crane_core.metrics import partial_metrics
 from crane_core.registry import make_controller
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
+from crane_ros.parameters import check_parameters_file
 
 NODES = ('plant_node', 'sensor_node', 'estimator_node', 'controller_node')
 CONTROLLER = 'controller_node'  # stopped first: at SIGINT it brings the crane to rest
@@ -206,8 +208,11 @@ def exit_cause(code: int) -> str:
 
 
 def ros_environment(domain_id: int) -> dict:
-    """The environment of a graph's processes: its domain, this host only, and our Fast DDS
-    profile (config/fastdds.xml: a dead node is forgotten in 3 s) unless one is set."""
+    """Return the environment of a graph's processes.
+
+    Its domain, this host only, and our Fast DDS profile (config/fastdds.xml: a dead node is
+    forgotten in 3 s) unless one is set.
+    """
     environment = dict(os.environ)
     environment['ROS_DOMAIN_ID'] = str(domain_id)
     environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -221,6 +226,7 @@ class Graph:
     """The node processes of one run and the monitor that watches them (a context manager)."""
 
     def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path):
+        check_parameters_file(nodes_yaml)       # a bad value stops the run before any node
         self.options, self.config = options, config
         self.domain = claim_domain(options.domain_id)
         options.domain_id = self.domain.domain_id
@@ -276,9 +282,9 @@ class Graph:
         foreign = self.monitor.foreign_nodes()
         if foreign:
             raise GraphError(f'ROS_DOMAIN_ID={self.options.domain_id} is shared with nodes '
-                             f'that are not this run\'s ({", ".join(foreign)}): their topics '
-                             'would mix with the crane\'s. Set another ROS_DOMAIN_ID, or '
-                             'unset it to have a free one picked')
+                             f"that are not this run's ({', '.join(foreign)}): their topics "
+                             "would mix with the crane's. Set another ROS_DOMAIN_ID, or unset "
+                             'it to have a free one picked')
 
     def recording_problem(self) -> str | None:
         """Say why the bag is incomplete, if it is.

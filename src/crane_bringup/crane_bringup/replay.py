@@ -16,6 +16,7 @@ from pathlib import Path
 import time as wall
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -31,8 +32,8 @@ from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, params_file,
                                        ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
-from crane_ros.messages import (EVERY_MEASUREMENT_QOS, LATCHED_QOS, RELIABLE_QOS, SampleClock,
-                                stamp_ns)
+from crane_ros.messages import (accepted_move, EVERY_MEASUREMENT_QOS, LATCHED_QOS,
+                                RELIABLE_QOS, SampleClock, stamp_ns)
 from crane_ros.topics import message_class, profile_from_dict
 
 CLOCK_TOPIC = '/clock'
@@ -144,6 +145,7 @@ class RerunResult:
     missing: list[int]             # recorded command samples the fresh nodes did not answer
     beyond_the_bag: int            # recorded commands whose measurements the bag lacks
     lost_from: int | None          # the first measurement sample the recording lost, if any
+    after_the_move: int            # recorded commands after the move's hold: not compared
     max_accel_difference: float    # [m/s^2]
     max_force_difference: float    # [N]
 
@@ -266,6 +268,22 @@ class RerunDriver(SpunNode):
         return last
 
 
+def recorded_move_end(bag: Bag, config: CraneConfig) -> float:
+    """Return the last sample of the recorded move's hold window (inf if the bag lacks it).
+
+    Commands after it are not the move's: the recorded graph went on holding, and at the
+    stop signal its controller braked, which a re-run cannot reproduce.
+    """
+    topic = next((t.name for t in bag.topics if t.name.endswith('/goal/status')), None)
+    moves = [] if topic is None else [
+        move for move in (accepted_move(deserialize_message(m.data, DiagnosticStatus))
+                          for m in bag.messages([topic])) if move is not None]
+    if not moves:
+        return math.inf
+    return moves[-1].start_sample + round((moves[-1].duration + config.metrics.hold_window)
+                                          / config.timing.t_0)
+
+
 def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
           domain_id: int | None = None) -> RerunResult:
     """Re-run the recorded move through a fresh estimator and controller; compare commands.
@@ -284,6 +302,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
                          mode='lockstep', out=out, domain_id=domain.domain_id)
     names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
              for suffix in ('/measurements', '/goal', '/cmd/accel', '/cmd/force')}
+    move_end = recorded_move_end(bag, config)
     if None in names.values():
         missing = [suffix for suffix, name in names.items() if name is None]
         raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
@@ -316,7 +335,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         # a command whose estimate needs measurements after the bag's last one (the sensor
         # stopped first) cannot be re-run: those are left out, and said so
         reproducible = {s for s in recorded_accels if s in recorded_forces
-                        and s - driver.delay_samples <= last_fed}
+                        and s - driver.delay_samples <= last_fed and s <= move_end}
         last = max(reproducible, default=-1)
         driver.wait_until(lambda: max(driver.accels, default=-1) >= last
                           and max(driver.forces, default=-1) >= last, GRAPH_TIMEOUT_S, check)
@@ -329,7 +348,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         domain_id=domain.domain_id,
         compared=len(compared),
         missing=sorted(reproducible - set(compared)),
-        beyond_the_bag=len(set(recorded_accels) - reproducible),
+        beyond_the_bag=len({s for s in recorded_accels if s <= move_end} - reproducible),
+        after_the_move=sum(s > move_end for s in recorded_accels),
         lost_from=lost_from,
         max_accel_difference=max((abs(driver.accels[s] - recorded_accels[s])
                                   for s in compared), default=math.inf),

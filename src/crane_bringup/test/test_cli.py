@@ -2,6 +2,10 @@ import csv
 import json
 import os
 from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
 
 from geometry_msgs.msg import AccelStamped
 import pytest
@@ -22,6 +26,15 @@ CONFIG_DIR = Path(__file__).resolve().parents[3] / 'config'
 @pytest.fixture(autouse=True)
 def repository_config(monkeypatch):
     monkeypatch.setenv('CRANE_CONFIG_DIR', str(CONFIG_DIR))
+
+
+def write_small_bag(path: Path) -> Path:
+    """Write a bag of one command message; return its path."""
+    writer = BagWriter(path)
+    writer.add_topic('/cmd/accel', 'geometry_msgs/msg/AccelStamped', [profile()])
+    writer.write('/cmd/accel', 1, serialize_message(AccelStamped()))
+    writer.close()
+    return path
 
 
 def test_demo_runs_the_graph_and_writes_the_metrics(tmp_path, capsys):
@@ -156,10 +169,13 @@ def test_set_overrides_reach_the_run(tmp_path):
     (['run', '--controller', 'eem', '--set', 'task.p_d=100'], 'limits.v_max'),
     (['simulate', '--controller', 'e2', '--set', 'limits.theta_max=0.002'],
      'limits.theta_max'),
+    (['simulate', '--set', 'task.T=0.5'], '--set: task.T: '),
+    (['simulate', '--set', 'plant.l=1e300'], '--set: plant.l: '),
 ])
 def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     assert cli.main([*argv, '--out', str(tmp_path)]) == 2
-    assert message in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert message in error and 'Traceback' not in error and 'Warning' not in error
     assert not (tmp_path / 'metrics.json').exists()
 
 
@@ -258,10 +274,83 @@ def test_bench_compares_osqp_with_the_reference_solver():
     (['--rerun'], 'holds no crane configuration'),
 ])
 def test_replay_rejects_bad_options_with_the_reason(tmp_path, capsys, options, message):
-    writer = BagWriter(tmp_path / 'bag')
-    writer.add_topic('/cmd/accel', 'geometry_msgs/msg/AccelStamped', [profile()])
-    writer.write('/cmd/accel', 1, serialize_message(AccelStamped()))
-    writer.close()
+    write_small_bag(tmp_path / 'bag')
     assert cli.main(['replay', str(tmp_path / 'bag'), *options,
                      '--out', str(tmp_path / 'out')]) in (1, 2)
     assert message in capsys.readouterr().err
+
+
+def in_tmp(argv: list[str], tmp_path: Path) -> list[str]:
+    """Put the placeholders BAG, OUT and FILE (and paths under them) into tmp_path."""
+    return [str(tmp_path / word) if word.split('/')[0] in ('BAG', 'OUT', 'FILE') else word
+            for word in argv]
+
+
+OUT_COMMANDS = [['run'], ['demo'], ['simulate'], ['reproduce'], ['bench', '--recording'],
+                ['replay', 'BAG', '--rerun'], ['report', 'BAG']]
+
+
+@pytest.mark.parametrize('command', OUT_COMMANDS, ids=lambda argv: '_'.join(argv))
+@pytest.mark.parametrize('out', ['FILE', 'FILE/out'])
+def test_an_out_that_cannot_be_written_is_refused_before_anything_starts(
+        tmp_path, capsys, command, out):
+    # root writes through permission bits: a path whose parent is a file is one that no
+    # user can create (a read-only mount gives the same message with its own reason)
+    write_small_bag(tmp_path / 'BAG')
+    (tmp_path / 'FILE').write_text('kept\n')
+    assert cli.main(in_tmp([*command, '--out', out], tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert f'--out: {tmp_path / out}: ' in error and 'Traceback' not in error
+    assert (tmp_path / 'FILE').read_text() == 'kept\n'
+
+
+@pytest.mark.parametrize('argv, option, place', [
+    (['run', '--out', 'OUT', '--bag', 'FILE/bag'], '--bag', 'FILE/bag'),
+    (['demo', '--out', 'OUT', '--bag', 'FILE/bag'], '--bag', 'FILE/bag'),
+    (['bench', '--json', 'FILE/bench.json'], '--json', 'FILE/bench.json'),
+    (['bench', '--json', 'OUT'], '--json', 'OUT'),          # a directory where a file goes
+])
+def test_every_place_a_command_writes_is_checked_before_it_starts(tmp_path, capsys, argv,
+                                                                  option, place):
+    (tmp_path / 'FILE').write_text('')
+    (tmp_path / 'OUT').mkdir()
+    assert cli.main(in_tmp(argv, tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert f'{option}: {tmp_path / place}: ' in error and 'Traceback' not in error
+    assert list((tmp_path / 'OUT').iterdir()) == []           # no node was started
+
+
+@pytest.mark.parametrize('argv', [['bag', 'info', 'BAG'],
+                                  ['simulate', '--controller', 'zv', '--out', 'OUT']])
+def test_output_into_a_closed_pipe_ends_quietly(tmp_path, argv):
+    write_small_bag(tmp_path / 'BAG')
+    reader, writer = os.pipe()
+    os.close(reader)        # the reader is gone before the command writes, as after | head -1
+    try:
+        finished = subprocess.run([sys.executable, '-m', 'crane_bringup.cli',
+                                   *in_tmp(argv, tmp_path)],
+                                  stdout=writer, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(writer)
+    assert finished.stderr == ''
+    assert finished.returncode == 128 + signal.SIGPIPE
+
+
+def test_a_write_that_fails_after_the_checks_is_one_line(tmp_path, capsys):
+    (tmp_path / 'metrics.json').mkdir()          # OUT is writable, but not this file in it
+    assert cli.main(['simulate', '--controller', 'zv', '--out', str(tmp_path)]) == 1
+    error = capsys.readouterr().err
+    assert f'crane: {tmp_path / "metrics.json"}: ' in error and 'Traceback' not in error
+
+
+def test_a_bad_node_parameter_stops_the_run_before_any_node_starts(tmp_path, monkeypatch,
+                                                                   capsys):
+    config = tmp_path / 'config'
+    shutil.copytree(CONFIG_DIR, config)
+    nodes = config / 'nodes.yaml'
+    nodes.write_text(nodes.read_text().replace('estimate_timeout: 0.3 ', 'estimate_timeout: 20.0'))
+    monkeypatch.setenv('CRANE_CONFIG_DIR', str(config))
+    assert cli.main(['run', '--out', str(tmp_path / 'run')]) == 2
+    error = capsys.readouterr().err
+    assert f'{nodes}: /**/crane_controller: estimate_timeout: ' in error
+    assert 'Traceback' not in error and not (tmp_path / 'run').exists()

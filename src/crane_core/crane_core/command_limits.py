@@ -1,5 +1,4 @@
-"""Saturation of an acceleration command to the practical constraints (7)-(8) and (29), and
-what a drive accepts of the commands it receives."""
+"""Commands within the limits: the saturation to (7)-(8) and (29), what a drive accepts."""
 
 import math
 
@@ -23,13 +22,12 @@ def clip_acceleration(accel: float, speed: float, period: float, limits: Limits,
 
 
 def acceleration_in_limits(accel: float, limits: Limits) -> bool:
-    """Whether a received acceleration command [m/s^2] is one a controller may send: finite,
-    |a| <= a_max (up to rounding)."""
+    """Say whether an acceleration [m/s^2] is one a controller may send: finite, in a_max."""
     return math.isfinite(accel) and abs(accel) <= limits.a_max * (1.0 + 1e-9)
 
 
 def rated_force(config: CraneConfig) -> float:
-    """The largest actuating force [N] a command within the limits can ask for.
+    """Return the largest actuating force [N] a command within the limits can ask for.
 
     Masses at trip_factor x a_max (3), friction (4) at trip_factor x v_max and the swing's
     pull at trip_factor x theta_max: a drive refuses a larger force command.
@@ -41,5 +39,5 @@ def rated_force(config: CraneConfig) -> float:
 
 
 def force_in_limits(force: float, config: CraneConfig) -> bool:
-    """Whether a received force command [N] is finite and within ``rated_force``."""
+    """Say whether a force command [N] is finite and within ``rated_force``."""
     return math.isfinite(force) and abs(force) <= rated_force(config)

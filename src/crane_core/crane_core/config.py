@@ -9,6 +9,7 @@ the key it came from, so that a node or a command never starts on a bad value.
 from dataclasses import asdict, dataclass, field, fields
 import math
 from pathlib import Path
+import re
 from typing import Any, Mapping, Sequence
 
 import yaml
@@ -267,18 +268,36 @@ def _whole_multiple(numerator: float, denominator: float) -> bool:
 
 
 class _Layers:
-    """Merged raw values and the source (file or ``--set``) each one came from."""
+    """Merged raw values, the source (file or ``--set``) each came from, and the sources' order.
+
+    The order says which of two keys the user changed last: ``--set`` comes after a scenario
+    file, which comes after the base file. An error between keys names that one first.
+    """
 
     def __init__(self):
         self.values: dict[str, Any] = {}
         self.sources: dict[str, str] = {}
+        self._order: dict[str, int] = {}      # source -> its place in the layering
 
     def source_of(self, key: str) -> str:
-        return self.sources.get(key, self.sources.get(key.split('.')[0], '<config>'))
+        section = re.split(r'[.\[]', key, maxsplit=1)[0]
+        return self.sources.get(key, self.sources.get(section, '<config>'))
+
+    def named(self, key: str, value: Any) -> str:
+        """Say ``key = value (source)``: a key an error involves besides the one it blames."""
+        return f'{key} = {value!r} ({self.source_of(key)})'
+
+    def last_set(self, *keys: str) -> str:
+        """Return the key among ``keys`` that the latest layer set (the first one on a tie)."""
+        return max(keys, key=lambda key: self._order.get(self.source_of(key), -1))
+
+    def error(self, key: str, value: Any, reason: str) -> 'ConfigError':
+        return ConfigError(self.source_of(key), key, f'{reason}, got {value!r}')
 
     def merge(self, document: Any, source: str) -> None:
         if not isinstance(document, Mapping):
             raise ConfigError(source, '<top level>', 'must be a mapping of sections')
+        self._order.setdefault(source, len(self._order))
         for section, body in document.items():
             if section in _LIST_SECTIONS:
                 self.set(section, body, source)
@@ -298,6 +317,7 @@ class _Layers:
             names = [f.name for f in fields(_SECTIONS[section])]
             if key not in names:
                 raise ConfigError(source, dotted, f'unknown key (known: {", ".join(names)})')
+        self._order.setdefault(source, len(self._order))
         self.values[dotted] = value
         self.sources[dotted] = source
 
@@ -339,11 +359,12 @@ def _build_section(layers: _Layers, section: str):
     return cls(**kwargs)
 
 
-def _build_changes(layers: _Layers) -> tuple[ParameterStep, ...]:
+def _build_changes(layers: _Layers) -> list[tuple[str, ParameterStep]]:
+    """Return the parameter steps in time order, each with its key (``changes[i]``)."""
     raw = layers.values.get('changes', [])
     source = layers.source_of('changes')
     if raw is None:
-        return ()
+        return []
     if not isinstance(raw, Sequence) or isinstance(raw, str):
         raise ConfigError(source, 'changes', 'must be a list of {time: s, <M|m|l>: value}')
     steps = []
@@ -361,40 +382,119 @@ def _build_changes(layers: _Layers) -> tuple[ParameterStep, ...]:
         value = _typed(item[name], float, source, f'{key}.{name}')
         if value <= 0.0:
             raise ConfigError(source, f'{key}.{name}', f'must be > 0, got {value!r}')
-        steps.append(ParameterStep(time, name, value))
-    return tuple(sorted(steps, key=lambda step: step.time))
+        steps.append((key, ParameterStep(time, name, value)))
+    return sorted(steps, key=lambda keyed: keyed[1].time)
+
+
+_MULTIPLE = ('must be a whole multiple of {other}', 'must divide {other} a whole number of times')
+# Pairs of keys that must agree: (first, second), whether (first value, second value) agree,
+# and what each must do, said of it. When both came from the same layer, the first is blamed.
+_PAIRED_RULES = (
+    (('timing.t_c', 'timing.t_0'), _whole_multiple, _MULTIPLE),
+    (('task.T', 'timing.t_c'), _whole_multiple, _MULTIPLE),
+    (('sensing.period', 'timing.t_0'), _whole_multiple, _MULTIPLE),
+    (('sensing.period', 'timing.t_c'), lambda period, t_c: _whole_multiple(t_c, period),
+     _MULTIPLE[::-1]),
+    (('sensing.delay', 'sensing.period'),
+     lambda delay, period: delay == 0.0 or _whole_multiple(delay, period), _MULTIPLE),
+    (('disturbance.window_end', 'disturbance.window_start'), lambda end, start: end > start,
+     ('must be after {other}', 'must be before {other}')),
+    (('metrics.residual_window', 'task.T'), lambda window, duration: window <= duration,
+     ('must not exceed {other}', 'must be at least {other}')),
+)
+
+
+def _value(config: CraneConfig, dotted: str) -> Any:
+    section, _, key = dotted.partition('.')
+    return getattr(getattr(config, section), key)
 
 
 def _check_consistency(config: CraneConfig, layers: _Layers) -> None:
-    timing = config.timing
-    if not _whole_multiple(timing.t_c, timing.t_0):
-        raise ConfigError(layers.source_of('timing.t_c'), 'timing.t_c',
-                          f'must be a whole multiple of timing.t_0 = {timing.t_0}, '
-                          f'got {timing.t_c}')
-    if not _whole_multiple(config.task.T, timing.t_c):
-        raise ConfigError(layers.source_of('task.T'), 'task.T',
-                          f'must be a whole multiple of timing.t_c = {timing.t_c}, '
-                          f'got {config.task.T}')
-    sensing = config.sensing
-    fits = _whole_multiple(sensing.period, timing.t_0) and _whole_multiple(timing.t_c,
-                                                                           sensing.period)
-    if not fits:
-        raise ConfigError(layers.source_of('sensing.period'), 'sensing.period',
-                          f'must be a whole multiple of timing.t_0 = {timing.t_0} and divide '
-                          f'timing.t_c = {timing.t_c}, got {sensing.period}')
-    if sensing.delay > 0.0 and not _whole_multiple(sensing.delay, sensing.period):
-        raise ConfigError(layers.source_of('sensing.delay'), 'sensing.delay',
-                          f'must be a whole multiple of sensing.period = {sensing.period}, '
-                          f'got {sensing.delay}')
-    disturbance = config.disturbance
-    if disturbance.window_end <= disturbance.window_start:
-        raise ConfigError(layers.source_of('disturbance.window_end'), 'disturbance.window_end',
-                          f'must be after disturbance.window_start = '
-                          f'{disturbance.window_start}, got {disturbance.window_end}')
-    if config.metrics.residual_window > config.task.T:
-        raise ConfigError(layers.source_of('metrics.residual_window'), 'metrics.residual_window',
-                          f'must not exceed task.T = {config.task.T}, '
-                          f'got {config.metrics.residual_window}')
+    """Check the pairs of keys that must agree; blame the one the user set last.
+
+    ``--set task.T=0.5`` is then told that task.T must be at least metrics.residual_window,
+    and where that came from, rather than the base file's residual_window that it is short.
+    """
+    for keys, agree, reasons in _PAIRED_RULES:
+        values = [_value(config, key) for key in keys]
+        if agree(*values):
+            continue
+        blamed = keys.index(layers.last_set(*keys))
+        other = layers.named(keys[1 - blamed], values[1 - blamed])
+        raise layers.error(keys[blamed], values[blamed], reasons[blamed].format(other=other))
+
+
+# The periods at which a controller samples the crane [s].
+CONTROL_PERIODS = ('timing.t_c', 'baselines.energy_period', 'baselines.lqr_period',
+                   'baselines.shaping_period')
+RK4_STABILITY = 2.0 * math.sqrt(2.0)     # classical RK4 is stable for w t below this
+# Physical scales of the model, each finite and above zero for any crane: (what it is, the
+# symbols it needs, its value from them). One that overflows (or vanishes) makes every
+# computation with it meaningless: --set plant.l=1e300 gives an infinite m l^2.
+_SCALES = (
+    ("the swing's natural frequency squared g / l", ('g', 'l'),
+     lambda q: q['g'] / q['l']),
+    ("the payload's moment of inertia m l^2", ('m', 'l'), lambda q: q['m'] * q['l'] * q['l']),
+    ("the payload's potential energy m g l", ('m', 'g', 'l'),
+     lambda q: q['m'] * q['g'] * q['l']),
+    ('the force of full acceleration (M + m) a_max', ('M', 'm', 'a_max'),
+     lambda q: (q['M'] + q['m']) * q['a_max']),
+    ('the kinetic energy at full speed (M + m) v_max^2 / 2', ('M', 'm', 'v_max'),
+     lambda q: 0.5 * (q['M'] + q['m']) * q['v_max'] * q['v_max']),
+    ('the swing that full acceleration holds, a_max / g', ('a_max', 'g'),
+     lambda q: q['a_max'] / q['g']),
+)
+
+
+def _disagreement(layers: _Layers, values: dict[str, Any], statement: str) -> ConfigError:
+    """Return the error for keys that together make ``statement`` true, naming each one.
+
+    It is raised for the key the user set last; the others follow with their sources.
+    """
+    key = layers.last_set(*values)
+    others = ', '.join(layers.named(other, value) for other, value in values.items()
+                       if other != key)
+    return layers.error(key, values[key], f'{statement} (with {others})')
+
+
+def _plant_variants(config: CraneConfig, keyed_steps) -> list[dict[str, tuple[str, float]]]:
+    """Return the crane as the run meets it: symbol -> (key, value), nominal then each step."""
+    symbols = {name: (f'plant.{name}', getattr(config.plant, name)) for name in 'Mmlg'}
+    symbols.update({name: (f'limits.{name}', getattr(config.limits, name))
+                    for name in ('a_max', 'v_max')})
+    variants = [symbols]
+    for key, step in keyed_steps:
+        variants.append({**variants[-1], step.name: (f'{key}.{step.name}', step.value)})
+    return variants
+
+
+def _check_model(config: CraneConfig, layers: _Layers, keyed_steps) -> None:
+    """Reject values that leave the model meaningless, for the crane before and after each step.
+
+    Its scales must be finite; every control period must be under half a swing period (the
+    Nyquist limit: slower, a controller sees the swing aliased and cannot damp it); the plant's
+    RK4 step t_0 must stay inside the method's stability bound for the swing.
+    """
+    for symbols in _plant_variants(config, keyed_steps):
+        for what, needed, scale in _SCALES:
+            value = scale({name: symbols[name][1] for name in needed})
+            if not (math.isfinite(value) and value > 0.0):
+                raise _disagreement(layers, dict(symbols[name] for name in needed),
+                                    f'{what} {"overflows" if value else "vanishes"}')
+        (l_key, rope), (g_key, gravity) = symbols['l'], symbols['g']
+        frequency = math.sqrt(gravity / rope)
+        for period_key in CONTROL_PERIODS:
+            period = _value(config, period_key)
+            if frequency * period >= math.pi:
+                raise _disagreement(
+                    layers, {l_key: rope, g_key: gravity, period_key: period},
+                    f'a swing, 2 pi sqrt(l / g) = {2.0 * math.pi / frequency:.3g} s, must last '
+                    f'more than two periods of {period_key}, or the controller cannot see it')
+        if frequency * config.timing.t_0 >= RK4_STABILITY:
+            raise _disagreement(
+                layers, {l_key: rope, g_key: gravity, 'timing.t_0': config.timing.t_0},
+                f'the plant integrates the swing unstably: sqrt(g / l) t_0 = '
+                f'{frequency * config.timing.t_0:.3g} must be below {RK4_STABILITY:.3g} (RK4)')
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -414,24 +514,28 @@ def parse_override(text: str) -> tuple[str, Any]:
     return dotted.strip(), value
 
 
-def _read_yaml(path: Path) -> Any:
+def read_yaml(path: Path, loader: type = yaml.SafeLoader) -> Any:
+    """Return the YAML document of ``path``; a ConfigError in one line if it cannot be read."""
     try:
         text = path.read_text()
     except OSError as error:
         raise ConfigError(str(path), '<file>', f'cannot be read: {error.strerror}') from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=loader)
     except yaml.YAMLError as error:
-        raise ConfigError(str(path), '<file>', f'is not valid YAML: {error}') from None
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        what = getattr(error, 'problem', None) or ' '.join(str(error).split())
+        raise ConfigError(str(path), '<file>', f'is not valid YAML: {what}{where}') from None
 
 
 def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
                 overrides: Sequence[str] = ()) -> CraneConfig:
     """Load the base file, apply overlay files in order, then ``section.key=value`` overrides."""
     layers = _Layers()
-    layers.merge(_read_yaml(Path(base)), str(base))
+    layers.merge(read_yaml(Path(base)), str(base))
     for overlay in overlays:
-        document = _read_yaml(Path(overlay))
+        document = read_yaml(Path(overlay))
         if document is not None:
             layers.merge(document, str(overlay))
     for text in overrides:
@@ -441,6 +545,8 @@ def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
             raise ConfigError('--set', dotted, 'unknown section')
         layers.set(dotted, value, '--set')
     sections = {name: _build_section(layers, name) for name in _SECTIONS}
-    config = CraneConfig(changes=_build_changes(layers), **sections)
+    keyed_steps = _build_changes(layers)
+    config = CraneConfig(changes=tuple(step for _, step in keyed_steps), **sections)
     _check_consistency(config, layers)
+    _check_model(config, layers, keyed_steps)
     return config

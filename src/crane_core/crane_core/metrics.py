@@ -75,7 +75,7 @@ def compute_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -
 
 
 def partial_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -> dict:
-    """The metrics of a move cut short, over the samples it has; ``complete`` is False.
+    """Return the metrics of a move cut short, over its samples; ``complete`` is False.
 
     Everything is computed as compute_metrics does, with T taken as the end of the record
     when it ends before T, and the residual window shortened to fit; ``terminal_met`` is

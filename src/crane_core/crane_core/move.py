@@ -68,6 +68,7 @@ class Move:
         self.supervisor = Supervisor(config) if supervised else None
         self.stopping: SafeStop | None = None
         self.stop_reason: str | None = None
+        self.commanded = False           # a failure before the first command is the goal's
 
     def time(self, sample: int) -> float:
         """Time since the move's start [s] of a plant sample."""
@@ -102,14 +103,15 @@ class Move:
         if self.stopping is None:
             try:
                 value = float(self.controller.command(self.time(sample), state))
-            except InfeasibleTaskError:
-                raise                    # a goal that was not checked: no move to stop
             except (ArithmeticError, ValueError) as error:
+                if isinstance(error, InfeasibleTaskError) or not self.commanded:
+                    raise                # the goal was not checked: there is no move to stop
                 self.stop(f'the controller failed: {error}', state[1])
             else:
                 if not math.isfinite(value):
                     self.stop(f'the controller commanded {value} at t = '
                               f'{self.time(sample):.4g} s', state[1])
+        self.commanded = True
         kind = self.controller.command_kind
         if self.stopping is not None:
             accel = self.stopping.command(self.time(sample), state)

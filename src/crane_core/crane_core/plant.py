@@ -21,8 +21,11 @@ MAX_SWING_RATE = 1e2       # [rad/s]
 
 
 def physical(state: Sequence[float]) -> bool:
-    """Whether [p, v, theta, omega] can be a crane's: finite, the payload below the trolley
-    (|theta| < pi / 2, where (1)-(2) hold), and within MAX_TRAVEL, MAX_SPEED, MAX_SWING_RATE."""
+    """Say whether [p, v, theta, omega] can be a crane's state.
+
+    Finite, the payload below the trolley (|theta| < pi / 2, where (1)-(2) hold), and within
+    MAX_TRAVEL, MAX_SPEED and MAX_SWING_RATE.
+    """
     p, v, theta, omega = state
     return (math.isfinite(p) and math.isfinite(v) and math.isfinite(theta)
             and math.isfinite(omega) and abs(p) <= MAX_TRAVEL and abs(v) <= MAX_SPEED

@@ -3,8 +3,9 @@
 The sensors are a trolley-position encoder (quantized) and a swing-angle sensor (noisy),
 sampled every ``sensing.period``, delivered ``sensing.delay`` later, each sample lost with
 probability ``sensing.dropout`` and every one lost in the outage ``[outage_start,
-outage_start + outage_duration)`` of plant time (a sensor fault's burst). A lost sample is delivered with NaN values, as a sensor
-driver reports a failed reading: the estimator drops it, counts it and predicts on.
+outage_start + outage_duration)`` of plant time (a sensor fault's burst). A lost sample is
+delivered with NaN values, as a sensor driver reports a failed reading: the estimator drops
+it, counts it and predicts on.
 
 The estimator is a Kalman filter on the linear model (9), discretized exactly for each
 interval, with the commanded trolley acceleration as its input and a random acceleration

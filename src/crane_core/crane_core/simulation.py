@@ -20,8 +20,9 @@ import numpy as np
 
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.controller import COMMAND_KINDS, Controller
-from crane_core.move import Move
 from crane_core.disturbance import Disturbance
+from crane_core.move import Move
+from crane_core.numerics import numeric_errors, NumericalError
 from crane_core.plant import actuating_force_for, friction_force, ParameterSchedule, rk4_step
 from crane_core.sensing import SensorModel, StateEstimator
 
@@ -126,8 +127,15 @@ def simulate(config: CraneConfig, controller: Controller, friction_compensation:
 
     The controller is driven by a ``Move`` (crane_core.move): commands limited, and with
     ``supervised`` the move stopped when the crane leaves the limits; ``stop_reason`` of the
-    trajectory says why a move was stopped.
+    trajectory says why a move was stopped. A run whose numbers leave floating point stops
+    with a NumericalError at that sample.
     """
+    with numeric_errors('the simulation'):
+        return _simulate(config, controller, friction_compensation, supervised)
+
+
+def _simulate(config: CraneConfig, controller: Controller, friction_compensation: bool,
+              supervised: bool) -> Trajectory:
     t_0 = config.timing.t_0
     move = Move(config, controller, 0, supervised)
     samples = round((config.task.T + config.metrics.hold_window) / t_0)
@@ -157,6 +165,10 @@ def simulate(config: CraneConfig, controller: Controller, friction_compensation:
         forces[n], frictions[n], disturbances[n] = acted.force, acted.friction, acted.disturbance
         commands[n] = crane.command
         states[n + 1] = crane.state
+        if not all(math.isfinite(x) for x in crane.state):
+            raise NumericalError(f'the simulated crane left floating point at t = {n * t_0} s: '
+                                 'a configuration value is outside the range the model can '
+                                 'compute with')
     return Trajectory(time=np.arange(samples + 1) * t_0, state=states, actuating_force=forces,
                       friction=frictions, disturbance=disturbances, command=commands,
                       command_kind=controller.command_kind, stop_reason=move.stop_reason)

@@ -31,13 +31,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from crane_core.command_limits import acceleration_in_limits, force_in_limits
-from crane_core.config import ConfigError
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.metrics import MoveMetrics
 from crane_core.simulation import SimulatedCrane
 from crane_ros.messages import (accepted_move, joint_state, LATCHED_QOS,
                                 metrics_status, RELIABLE_QOS, SampleClock, STATE_QOS)
-from crane_ros.runtime import (CraneNode, describe, Health, load_crane_config, main_for,
+from crane_ros.runtime import (CraneNode, declare, Health, load_crane_config, main_for,
                                steady_clock)
 
 HEARTBEAT_S = 0.2
@@ -46,35 +45,17 @@ REST_SPEED = 1e-6          # a quick stop in lockstep runs until the trolley is 
 
 
 class PlantNode(CraneNode):
+    NAME = 'crane_plant'
 
     def __init__(self):
-        super().__init__('crane_plant')
+        super().__init__(self.NAME)
         self.config = load_crane_config(self)
         timing = self.config.timing
-        self.mode = self.declare_parameter(
-            'mode', 'lockstep', describe('lockstep or realtime', read_only=True)).value
-        self.command_input = self.declare_parameter(
-            'command_input', 'acceleration',
-            describe('acceleration (cmd/accel, through the drive) or force (cmd/force)',
-                     read_only=True)).value
-        command_period = self.declare_parameter(
-            'command_period', timing.t_c,
-            describe('period of the commands [s], a whole multiple of t_0', 1e-4, 10.0,
-                     read_only=True)).value
-        self.command_timeout = self.declare_parameter(
-            'command_timeout', 0.5,
-            describe('realtime: no command for this long [s] and the drive brakes to rest',
-                     0.001, 60.0)).value
-        self.lockstep_command_timeout = self.declare_parameter(
-            'lockstep_command_timeout', 5.0,
-            describe('lockstep: no command at an instant for this long [s of wall time] and '
-                     'the drive brakes to rest', 0.1, 600.0)).value
-        for name, value, allowed in (('mode', self.mode, ('lockstep', 'realtime')),
-                                     ('command_input', self.command_input,
-                                      ('acceleration', 'force'))):
-            if value not in allowed:
-                raise ConfigError(self.get_name(), name,
-                                  f'must be one of {allowed}, got {value!r}')
+        self.mode = declare(self, 'mode', 'lockstep')
+        self.command_input = declare(self, 'command_input', 'acceleration')
+        command_period = declare(self, 'command_period', timing.t_c)
+        self.command_timeout = declare(self, 'command_timeout', 0.5)
+        self.lockstep_command_timeout = declare(self, 'lockstep_command_timeout', 5.0)
         self.add_on_set_parameters_callback(self._check_parameters)
         # the drive refuses what no controller within the limits sends
         self.accepts = (partial(acceleration_in_limits, limits=self.config.limits)
