@@ -6,45 +6,14 @@ import time as wall
 
 from geometry_msgs.msg import AccelStamped
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
+from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.orchestrate import GraphError
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
 from crane_ros.messages import EVERY_MEASUREMENT_QOS, MEASUREMENT_QOS, RELIABLE_QOS
-
-
-def side_node(monitor):
-    """Return a node of the monitor's context that this thread spins itself.
-
-    The monitor's own node is spun by its thread; creating entities on it from here would
-    race with that thread.
-    """
-    node = rclpy.create_node('crane_test', context=monitor.context)
-    executor = SingleThreadedExecutor(context=monitor.context)
-    executor.add_node(node)
-    return node, executor
-
-
-def set_parameter(monitor, node_name: str, name: str, value: str):
-    node, executor = side_node(monitor)
-    try:
-        client = node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        assert client.wait_for_service(timeout_sec=10.0)
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
-            type=ParameterType.PARAMETER_STRING, string_value=value))])
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=10.0)
-        assert future.done()
-        return future.result().results[0]
-    finally:
-        executor.shutdown()
-        node.destroy_node()
 
 
 @pytest.mark.parametrize('scenario, controller', [
@@ -109,7 +78,7 @@ def test_non_finite_inputs_are_dropped_and_counted(graph, short_move):
     _, running = graph(*short_move)
     with running:
         running.wait_connected()
-        node, executor = side_node(running.monitor)
+        node, executor = side_node(running.monitor.context, 'crane_test')
         command = AccelStamped()
         command.accel.linear.x = math.nan
         estimate = JointState(name=['trolley', 'swing'], position=[math.nan, 0.0],
@@ -146,7 +115,7 @@ def test_measurements_follow_rep_2003_in_a_realtime_graph(graph, short_move):
     _, running = graph(*short_move, mode='realtime')
     with running:
         running.wait_connected()
-        node, executor = side_node(running.monitor)
+        node, executor = side_node(running.monitor.context, 'crane_test')
         received, received_reliably = [], []
         # a consumer with sensor-data QoS gets the simulated sensor's measurements, and so
         # does one that must have every one of them (a recorder, a lockstep estimator)

@@ -4,8 +4,6 @@ from collections import Counter
 import json
 import os
 from pathlib import Path
-import signal
-import time as wall
 
 from geometry_msgs.msg import AccelStamped
 from mcap.reader import make_reader
@@ -20,7 +18,6 @@ import yaml
 from crane_bag.metadata import load_metadata
 from crane_bag.qos import profile
 from crane_bag.reader import Bag
-from crane_bag.recovery import recover
 from crane_bag.writer import BagWriter
 from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import ros_environment
@@ -115,37 +112,6 @@ def lossy_copy(original: Bag, directory, topic: str):
                          message.publish_time_ns)
     writer.close()
     return directory, lost.data
-
-
-def test_sigkill_of_the_recorder_loses_at_most_the_last_second(graph, tmp_path):
-    # Realtime, where a second of data is a second: in lockstep the plant runs 3-4 times
-    # faster than real time, and on a busy machine the niced recorder lags it by seconds of
-    # simulated time (the plant waits for it only once its history of samples is full).
-    bag = tmp_path / 'bag'
-    config, running = graph(bag=bag, out=tmp_path / 'run', mode='realtime')   # the 7 s move
-    clock = SampleClock(config.timing.t_0)
-    with running:
-        running.wait_connected()
-        monitor = running.monitor
-        start = running.send_goal(config.task.p_d, config.task.T)
-        monitor.wait_sample(start + 1000, 60.0, running.check_alive)
-        published_before = monitor.latest_sample           # sent by now: must survive
-        a_second_later = wall.monotonic() + 1.0
-        monitor.wait_for(lambda: wall.monotonic() >= a_second_later, 2.0)
-        recorder = running.processes.running['recorder_node']
-        recorder.send_signal(signal.SIGKILL)
-        recorder.wait()
-        assert monitor.latest_sample < start + round(config.task.T / config.timing.t_0)
-    recovery = recover(bag)
-    assert [bool(r.problems) for r in recovery.files] == [True]        # it was cut off
-    recovered = recovery.directory
-    samples = [clock.sample(deserialize_message(m.data, JointState).header.stamp)
-               for m in Bag(recovered).messages(['/state'])]
-    distinct = sorted(set(samples))
-    assert distinct == list(range(distinct[0], distinct[-1] + 1))     # no gap
-    assert distinct[0] <= start and distinct[-1] >= published_before
-    assert len(load_metadata(recovered)['relative_file_paths']) == 1
-    assert load_metadata(recovered)['custom_data']['crane.config_yaml']
 
 
 def with_recorder_parameters(tmp_path: Path, **values) -> Path:

@@ -14,6 +14,7 @@ import signal
 import sys
 
 from crane_bringup.destinations import check_writable, Destination
+from crane_bringup.faults import FAULT_NAMES
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.controller import InfeasibleTaskError
 from crane_core.metrics import compute_metrics
@@ -386,6 +387,24 @@ def run_recording_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_faults(args: argparse.Namespace) -> int:
+    from crane_bringup import faults
+    bench = faults.Bench(config_dir(), Path(args.out))
+    results = []
+    for fault in (f for f in faults.FAULTS if not args.only or f.name in args.only):
+        outcome = faults.run_row(fault, bench)
+        print(faults.format_outcome(fault, outcome), flush=True)
+        results.append((fault, outcome))
+    print(faults.table(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps(faults.as_json(results), indent=2) + '\n')
+        print(f'wrote {args.json}')
+    failed = [fault.name for fault, outcome in results if not outcome.passed]
+    print(f'{len(results) - len(failed)} of {len(results)} faults survived'
+          + (f'; failed: {", ".join(failed)}' if failed else ''))
+    return 1 if failed else 0
+
+
 def energy_law(name: str) -> str:
     if name not in ('e2', 'tke', 'eem'):
         raise argparse.ArgumentTypeError(f'{name!r} is not one of e2, tke, eem')
@@ -418,8 +437,15 @@ def graph_destinations(args: argparse.Namespace) -> list[Destination]:
 
 
 def bench_destinations(args: argparse.Namespace) -> list[Destination]:
-    return [*([Destination('--json', Path(args.json), directory=False)] if args.json else []),
-            *(out_destination(args) if args.recording else [])]
+    return json_and_out(args) if args.recording else json_destination(args)
+
+
+def json_destination(args: argparse.Namespace) -> list[Destination]:
+    return [Destination('--json', Path(args.json), directory=False)] if args.json else []
+
+
+def json_and_out(args: argparse.Namespace) -> list[Destination]:
+    return [*json_destination(args), *out_destination(args)]
 
 
 def rerun_destinations(args: argparse.Namespace) -> list[Destination]:
@@ -524,6 +550,13 @@ def parser() -> argparse.ArgumentParser:
     report.add_argument('bags', nargs='+', metavar='BAG')
     report.add_argument('--out', default='out/report', help='output directory')
     report.set_defaults(handler=run_report, alpha=None, destinations=out_destination)
+    faults = commands.add_parser('faults', help='the fault matrix: each fault against a live '
+                                 'node graph, what must happen and what did')
+    faults.add_argument('--only', nargs='+', metavar='NAME', choices=FAULT_NAMES,
+                        help=f'only these rows: {", ".join(FAULT_NAMES)}')
+    faults.add_argument('--json', help='also write the results to this JSON file')
+    faults.add_argument('--out', default='out/faults', help='output directory (a folder a row)')
+    faults.set_defaults(handler=run_faults, alpha=None, destinations=json_and_out)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')

@@ -201,12 +201,18 @@ class Monitor(SpunNode):
         point.time_from_start.sec = int(duration)
         point.time_from_start.nanosec = round((duration - int(duration)) * 1e9)
         goal.points.append(point)
+        status = self.answer_to(goal, timeout, check)
+        if status.level != DiagnosticStatus.OK:
+            raise GraphError(status.message)
+        return int(dict((v.key, v.value) for v in status.values)['start_sample'])
+
+    def answer_to(self, goal: JointTrajectory, timeout: float, check) -> DiagnosticStatus:
+        """Publish ``goal`` and return the controller's answer on goal/status."""
+        self.goal_status = None
         self.goal_publisher.publish(goal)
         if not self.wait_until(lambda: self.goal_status is not None, timeout, check):
             raise GraphError('the controller did not answer the goal')
-        if self.goal_status.level != DiagnosticStatus.OK:
-            raise GraphError(self.goal_status.message)
-        return int(dict((v.key, v.value) for v in self.goal_status.values)['start_sample'])
+        return self.goal_status
 
     def wait_sample(self, sample: int, timeout: float, check) -> None:
         if not self.wait_until(lambda: self.latest_sample >= sample, timeout, check):

@@ -200,6 +200,8 @@ class RerunDriver(SpunNode):
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
         self.goal = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
+        # the sim time of each measurement, as the recorded plant's /clock gave it
+        self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
         self.node.create_subscription(AccelStamped, 'cmd/accel', self._on_accel, RELIABLE_QOS)
         self.node.create_subscription(WrenchStamped, 'cmd/force', self._on_force, RELIABLE_QOS)
         self.estimates = 0
@@ -263,6 +265,7 @@ class RerunDriver(SpunNode):
                 self._wait_repeating(lambda: max(self.accels, default=-1) >= needed
                                      and max(self.forces, default=-1) >= needed, latest_sent,
                                      check, f'command for sample {needed}')
+            self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
             self.measurements.publish(message.data)
             last, latest_sent = sample, message
         return last

@@ -74,6 +74,9 @@ class ControllerNode(CraneNode):
         self.create_subscription(JointTrajectory, 'goal', self._on_goal, LATCHED_QOS)
         if self.mode == 'realtime':
             self.create_timer(self.config.timing.t_c, self._on_timer)
+            # on the steady clock: a dead plant freezes sim time, and so the command timer
+            self.create_timer(self.config.timing.t_c, self._watch_estimates,
+                              clock=steady_clock())
         self.create_timer(1.0, self._report_health, clock=steady_clock())
 
     # -- parameters and goals --------------------------------------------------------------
@@ -138,10 +141,10 @@ class ControllerNode(CraneNode):
     def _on_estimate(self, message: JointState) -> None:
         received = wall.perf_counter()
         state = full_state(message)
-        if state is None:
+        sample = self.clock.sample(message.header.stamp)
+        if state is None or self.stamp_impossible(sample, self.clock):
             self.dropped_inputs += 1
             return
-        sample = self.clock.sample(message.header.stamp)
         self.estimate = (sample, state, received)
         if self.pending_goal is not None:
             goal, self.pending_goal = self.pending_goal, None
@@ -156,19 +159,29 @@ class ControllerNode(CraneNode):
                 self.accel_publisher.publish(self.last_command[1])
                 self.force_publisher.publish(self.last_command[2])
 
+    def _watch_estimates(self) -> None:
+        """Realtime: no estimate for estimate_timeout stops the move (braking, blind).
+
+        A tick that fell due during a long callback (planning a move) can be served before
+        the estimates that queued meanwhile: silent at two ticks in a row.
+        """
+        if self.move is None or self.estimate is None:
+            return
+        sample, state, received = self.estimate
+        silent_s = wall.perf_counter() - received
+        self.stale_ticks = self.stale_ticks + 1 if silent_s > self.estimate_timeout else 0
+        if self.stale_ticks == 2:
+            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s', state[1],
+                           blind=True)
+            self._publish_health(self.clock.stamp(sample), DiagnosticStatus.ERROR,
+                                 f'safe stop: {self.move.stop_reason}',
+                                 {'controller_type': self.controller_type})
+
     def _on_timer(self) -> None:
         if self.move is None or self.estimate is None:
             return
         now = self.clock.sample(self.get_clock().now().to_msg())
-        sample, state, received = self.estimate
-        # The estimator is silent when no estimate has arrived for estimate_timeout. A tick
-        # that fell due during a long callback (planning a move) can be served before the
-        # estimates that queued meanwhile: silent at two ticks in a row.
-        silent_s = wall.perf_counter() - received
-        self.stale_ticks = self.stale_ticks + 1 if silent_s > self.estimate_timeout else 0
-        if self.stale_ticks >= 2:
-            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s', state[1],
-                           blind=True)
+        _, state, received = self.estimate
         started = wall.perf_counter()
         self._command(now, state, received)
         took = wall.perf_counter() - started

@@ -56,36 +56,33 @@ class EstimatorNode(CraneNode):
 
     def _on_command(self, message: AccelStamped) -> None:
         accel = message.accel.linear.x
-        if not acceleration_in_limits(accel, self.config.limits):
+        sample = self.clock.sample(message.header.stamp)
+        if (not acceleration_in_limits(accel, self.config.limits)
+                or self.stamp_impossible(sample, self.clock)):
             self.health.count('dropped_inputs')
             return
-        sample = self.clock.sample(message.header.stamp)
         self.filter.command(sample, accel)
         self.latest_command = max(self.latest_command, sample)
         self._process_waiting()
 
     def _on_measurement(self, message: JointState) -> None:
         sample = self.clock.sample(message.header.stamp)
+        ideal = bool(message.velocity)               # ideal sensing: the state itself
+        reading = full_state(message) if ideal else measured_positions(message)
+        if reading is None or self.stamp_impossible(sample, self.clock):
+            self.health.count('dropped_inputs')
+            return
         if sample == self.last_sample and self.last_estimate is not None and not self.waiting:
             self.publisher.publish(self.last_estimate)     # a repeat: the graph is waiting
             return
         if sample <= self.last_sample:
             return
-        if message.velocity:                         # ideal sensing: the state itself
-            state = full_state(message)
-            if state is None:
-                self.health.count('dropped_inputs')
-                return
-            self.last_sample = sample
-            p, v, theta, omega = state
+        self.last_sample = sample
+        if ideal:
+            p, v, theta, omega = reading
             self._publish(joint_state(self.clock, sample, (p, theta), (v, omega)))
             return
-        positions = measured_positions(message)
-        if positions is None:
-            self.health.count('dropped_inputs')
-            return
-        self.last_sample = sample
-        self.waiting.append(Measurement(sample, *positions))
+        self.waiting.append(Measurement(sample, *reading))
         self._process_waiting()
 
     def _process_waiting(self) -> None:

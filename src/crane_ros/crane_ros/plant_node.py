@@ -108,6 +108,8 @@ class PlantNode(CraneNode):
     def _on_goal_status(self, status: DiagnosticStatus) -> None:
         move = accepted_move(status)
         if move is None:
+            if status.level == DiagnosticStatus.OK:         # an acceptance it cannot read
+                self.health.count('dropped_inputs')
             return
         try:
             config = config_for_goal(self.config, move.target, move.duration)

@@ -23,9 +23,11 @@ from rclpy.signals import SignalHandlerOptions
 
 from crane_core.config import ConfigError, CraneConfig, load_config
 from crane_core.plant import ParameterSchedule
+from crane_ros.messages import SampleClock
 from crane_ros.parameters import check_parameters_file, NODE_PARAMETERS, SHARED
 
 SPIN_TIMEOUT_S = 0.1       # how soon a stop signal is seen
+MAX_AHEAD_S = 1.0          # a message stamped further ahead of the node's clock is dropped
 DELIVERY_WAIT_S = 3.0      # at a stop: how long the readers may take to acknowledge the last data
 _STOP = threading.Event()  # set by SIGINT and SIGTERM once stop_on_signals has run
 RCLError = rclpy_implementation.RCLError
@@ -36,6 +38,18 @@ class CraneNode(Node):
 
     def before_exit(self, executor) -> None:
         """Finish what must not be cut off (spinning ``executor`` if it needs callbacks)."""
+
+    def stamp_impossible(self, sample: int, clock: SampleClock) -> bool:
+        """Say whether a stamp cannot be a real message's.
+
+        Before time 0, or further ahead of this node's clock than MAX_AHEAD_S: one message
+        stamped far ahead would otherwise make every real one after it look old (the
+        estimator takes samples in order). The nodes' clocks are sim time from /clock, or on
+        a real crane the host's clock, which must then be synchronized with the drive's
+        (chrony, PTP).
+        """
+        now = clock.sample(self.get_clock().now().to_msg())
+        return sample < 0 or sample > now + round(MAX_AHEAD_S / clock.t_0)
 
 
 def steady_clock() -> Clock:

@@ -42,24 +42,25 @@ class SensorNode(CraneNode):
         try:
             sample = self.clock.sample_at(stamp_ns(serialized))
         except ValueError:
+            sample = -1                              # not even a stamp
+        if self.stamp_impossible(sample, self.clock):
             self.health.count('dropped_inputs')
             return
         if sample % self.model.decimation == 0 or sample == self.last_sample:
-            self._on_state(deserialize_message(serialized, JointState))
+            self._on_state(sample, deserialize_message(serialized, JointState))
 
-    def _on_state(self, message: JointState) -> None:
-        sample = self.clock.sample(message.header.stamp)
-        if sample == self.last_sample:               # the simulator waits: say it again
-            for measurement in self.last_published:
-                self.publisher.publish(measurement)
-            return
-        if sample < self.last_sample:
-            return
+    def _on_state(self, sample: int, message: JointState) -> None:
         state = full_state(message)
         if state is None:
             self.health.count('dropped_inputs')
             self.get_logger().warn('dropped a malformed or non-finite state sample',
                                    throttle_duration_sec=5.0)
+            return
+        if sample == self.last_sample:               # the simulator waits: say it again
+            for measurement in self.last_published:
+                self.publisher.publish(measurement)
+            return
+        if sample < self.last_sample:
             return
         self.last_sample = sample
         if self.ideal:
