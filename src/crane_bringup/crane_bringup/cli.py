@@ -405,6 +405,14 @@ def run_faults(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def run_fuzz(args: argparse.Namespace) -> int:
+    from crane_bringup import faults, fuzz
+    result = fuzz.fuzz(faults.Bench(config_dir(), Path(args.out)), args.messages,
+                       lambda text: print(text, flush=True))
+    print(fuzz.format_result(result))
+    return 0 if result.passed else 1
+
+
 def energy_law(name: str) -> str:
     if name not in ('e2', 'tke', 'eem'):
         raise argparse.ArgumentTypeError(f'{name!r} is not one of e2, tke, eem')
@@ -557,6 +565,12 @@ def parser() -> argparse.ArgumentParser:
     faults.add_argument('--json', help='also write the results to this JSON file')
     faults.add_argument('--out', default='out/faults', help='output directory (a folder a row)')
     faults.set_defaults(handler=run_faults, alpha=None, destinations=json_and_out)
+    fuzz = commands.add_parser('fuzz', help='generated messages on every topic a node '
+                               'subscribes while moves run: no crash, no bad command')
+    fuzz.add_argument('--messages', type=int, default=10_000,
+                      help='generated messages per topic (default 10000)')
+    fuzz.add_argument('--out', default='out/fuzz', help='output directory (the node logs)')
+    fuzz.set_defaults(handler=run_fuzz, alpha=None, destinations=out_destination)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')

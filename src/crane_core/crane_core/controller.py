@@ -121,16 +121,24 @@ class CosineProfile(Controller):
         return self._amplitude * (math.cos(w * time) - math.cos(w * end)) / (w * self.period)
 
 
+# An overhead crane crosses its bay in a minute or two; the MPC's QP grows with the periods of
+# the move (1200 at 120 s), and the others are checked on a predicted run of all of it.
+MAX_MOVE_DURATION = 120.0
+
+
 def config_for_goal(config: CraneConfig, target: float, duration: float) -> CraneConfig:
     """Return the configuration of a move to ``target`` [m] in ``duration`` [s].
 
     Raise InfeasibleTaskError with the reason when the goal cannot be a task: a non-finite
-    number, a duration that is not a positive whole number of control periods or that is
-    shorter than the residual-swing window.
+    number, a duration that is not a positive whole number of control periods, shorter than
+    the residual-swing window or longer than MAX_MOVE_DURATION.
     """
     t_c = config.timing.t_c
     if not (math.isfinite(target) and math.isfinite(duration)):
         raise InfeasibleTaskError(f'the goal must be finite, got p_d = {target}, T = {duration}')
+    if duration > MAX_MOVE_DURATION:
+        raise InfeasibleTaskError(f'the duration {duration:.4g} s is longer than a move may be '
+                                  f'({MAX_MOVE_DURATION:g} s: the MPC plans every period of it)')
     periods = duration / t_c
     if duration <= 0.0 or abs(periods - round(periods)) > 1e-6:
         raise InfeasibleTaskError(f'the duration must be a positive whole number of control '

@@ -109,11 +109,20 @@ class MoveMetrics:
         self.alpha = 0.0
         self.start_sample = self.end_sample = 0
 
-    def start(self, start_sample: int, config: CraneConfig, alpha: float) -> None:
+    def start(self, start_sample: int, config: CraneConfig, alpha: float) -> bool:
+        """Take the move that starts at ``start_sample``; False if its start is not kept.
+
+        The start must be one of the samples kept (IDLE_HISTORY of them back) or the latest:
+        an announcement of a move from further back, or from the future, cannot be measured.
+        """
+        latest = max(self.samples, default=-1)
+        if start_sample not in self.samples or start_sample > latest:
+            return False
         self.config, self.alpha, self.start_sample = config, alpha, start_sample
         self.end_sample = start_sample + round(
             (config.task.T + config.metrics.hold_window) / config.timing.t_0)
         self.samples = {n: x for n, x in self.samples.items() if n >= start_sample}
+        return True
 
     def add(self, sample: int, state, effort: float) -> dict | None:
         """Take one sample; return the move's metrics when it completes the hold window.

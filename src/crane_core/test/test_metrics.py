@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from crane_core.controller import CosineProfile
-from crane_core.metrics import compute_metrics, METRIC_KEYS, MoveMetrics
-from crane_core.simulation import LostSamplesError, simulate, Trajectory
+from crane_core.metrics import compute_metrics, IDLE_HISTORY, METRIC_KEYS, MoveMetrics
+from crane_core.simulation import simulate, Trajectory
 
 
 @pytest.fixture
@@ -73,12 +73,25 @@ def test_move_metrics_are_those_of_the_samples_and_survive_a_late_start(load):
     effort = [0.0, *run.actuating_force]
     for n in range(0, 30):                    # the move's first samples, before the news
         assert metrics.add(n, tuple(run.state[n]), effort[n]) is None
-    metrics.start(0, config, config.mpc.alpha)
+    assert metrics.start(0, config, config.mpc.alpha)
     results = [metrics.add(n, tuple(run.state[n]), effort[n]) for n in range(30, end + 1)]
     assert all(r is None for r in results[:-1])
     expected = compute_metrics(run, config, config.mpc.alpha)
     for key in METRIC_KEYS:
         assert results[-1][key] == pytest.approx(expected[key]), key
-    metrics.start(end + 1, config, config.mpc.alpha)
-    with pytest.raises(LostSamplesError):
-        metrics.add(end + 1 + round((config.task.T + 0.5) / config.timing.t_0), (0,) * 4, 0.0)
+
+
+def test_a_move_whose_start_is_not_kept_is_refused_and_memory_stays_bounded(load):
+    # an announcement from the future (or from before what is kept) used to open a move that
+    # never ended, and the samples of it piled up for ever
+    config = load('metrics.hold_window=0.5')
+    metrics = MoveMetrics()
+    for n in range(100):
+        metrics.add(n, (0.0,) * 4, 0.0)
+    assert not metrics.start(10**12, config, 0.01)               # the future
+    assert not metrics.start(-5, config, 0.01)                    # never kept
+    for n in range(100, 100 + 5 * IDLE_HISTORY):
+        metrics.add(n, (0.0,) * 4, 0.0)
+    assert len(metrics.samples) <= 2 * IDLE_HISTORY
+    assert not metrics.start(50, config, 0.01)                    # dropped from the history
+    assert metrics.start(100 + 5 * IDLE_HISTORY - 1, config, 0.01)

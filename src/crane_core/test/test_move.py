@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from crane_core.controller import Controller, InfeasibleTaskError, SafeStop
+from crane_core.controller import (config_for_goal, Controller, InfeasibleTaskError,
+                                   MAX_MOVE_DURATION, SafeStop)
 from crane_core.move import Move, Supervisor
 from crane_core.registry import BASELINE_NAMES, CONTROLLER_NAMES, make_controller, \
     start_controller
@@ -111,3 +112,10 @@ def test_the_safe_stop_closed_on_the_state_ends_at_rest(config):
     assert commands == [-config.limits.a_max] * 2 and not stop.at_rest
     assert stop.command(0.0, (0.0, 0.01, 0.0, 0.0)) == pytest.approx(-0.1)   # 0 at its end
     assert stop.at_rest
+
+
+def test_a_goal_longer_than_a_move_may_be_is_refused(config):
+    # a fuzzed goal of 2^31 s made the MPC plan billions of periods
+    with pytest.raises(InfeasibleTaskError, match='longer than a move may be'):
+        config_for_goal(config, 0.3, MAX_MOVE_DURATION + 1.0)
+    assert config_for_goal(config, 0.3, MAX_MOVE_DURATION).task.T == MAX_MOVE_DURATION

@@ -58,6 +58,7 @@ class ControllerNode(CraneNode):
         self.last_command: tuple | None = None      # (sample, accel, force messages)
         self.reported_stop: str | None = None
         self.dropped_inputs = 0
+        self.rejected_goals = 0
         self.deadline_misses = 0
         self.softened_periods = 0
         self.latencies_ms: list[float] = []
@@ -122,6 +123,7 @@ class ControllerNode(CraneNode):
                 level=DiagnosticStatus.ERROR, name=self.get_name(),
                 message=f'goal rejected: {error}'))
             self.get_logger().error(f'goal rejected: {error}')
+            self.rejected_goals += 1
             return
         if self.mode == 'realtime':       # the move starts when its plan is ready (the sim
             # clock may not have reached this node yet, nor passed the estimate's stamp)
@@ -269,6 +271,7 @@ class ControllerNode(CraneNode):
                   'softened_periods': self.softened_periods,
                   'deadline_misses': self.deadline_misses,
                   'dropped_inputs': self.dropped_inputs,
+                  'rejected_goals': self.rejected_goals,
                   'latency_ms': f'{self.latencies_ms[-1]:.4f}'}
         if report is not None:
             values.update(solver_status=report.status, iterations=report.iterations,
@@ -278,7 +281,8 @@ class ControllerNode(CraneNode):
     def _report_health(self) -> None:
         if self.move is None:
             self._publish_health(self.clock.stamp(0), DiagnosticStatus.OK, 'idle',
-                                 {'dropped_inputs': self.dropped_inputs})
+                                 {'dropped_inputs': self.dropped_inputs,
+                                  'rejected_goals': self.rejected_goals})
 
     def _publish_health(self, stamp, level: bytes, message: str, values: dict) -> None:
         array = DiagnosticArray()

@@ -114,9 +114,10 @@ class PlantNode(CraneNode):
         try:
             config = config_for_goal(self.config, move.target, move.duration)
         except InfeasibleTaskError as error:
+            config = None
             self.get_logger().error(f'no metrics for the accepted move: {error}')
-            return
-        self.metrics.start(move.start_sample, config, move.alpha)
+        if config is None or not self.metrics.start(move.start_sample, config, move.alpha):
+            self.health.count('dropped_inputs')
 
     def _on_command(self, message, value: float) -> None:
         if not self.accepts(value):
