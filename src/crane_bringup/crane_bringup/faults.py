@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 import re
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -22,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from crane_bag.metadata import BagError
 from crane_bringup.errors import GraphError
 from crane_bringup.orchestrate import Graph, RunOptions
 from crane_core.config import CraneConfig, load_config
@@ -71,12 +73,18 @@ class Bench:
     def __init__(self, config_dir: Path, out: Path):
         self.config_dir, self.out = config_dir, out
 
+    def folder(self, name: str) -> Path:
+        """Return the row's folder, emptied: a row starts from nothing, as a run does."""
+        folder = self.out / name
+        shutil.rmtree(folder, ignore_errors=True)
+        return folder
+
     def config(self, *overrides: str) -> CraneConfig:
         return load_config(self.config_dir / 'crane.yaml', [], list(overrides))
 
     def graph(self, name: str, *overrides: str, mode: str = 'lockstep',
               controller: str = 'mpc', bag: bool = False) -> Graph:
-        out = self.out / name
+        out = self.folder(name)
         options = RunOptions(config_file=self.config_dir / 'crane.yaml', scenario_file=None,
                              overrides=list(overrides), controller=controller, mode=mode,
                              out=out, bag=out / 'bag' if bag else None)
@@ -91,7 +99,7 @@ class Bench:
             environment['ROS_DOMAIN_ID'] = str(domain_id)
         return subprocess.Popen(
             [sys.executable, '-m', 'crane_bringup.cli', 'run', *arguments,
-             '--out', str(self.out / name)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+             '--out', str(self.folder(name))], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True, env=environment,
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
@@ -106,17 +114,17 @@ def into_the_move(graph: Graph, seconds: float) -> int:
     return start
 
 
-def largest_deceleration(states: np.ndarray, t_0: float) -> float:
-    """Largest |dv/dt| [m/s^2] of the trolley over rows of [p, v, theta, omega]."""
-    return float(np.max(np.abs(np.diff(states[:, 1])) / t_0)) if len(states) > 1 else 0.0
+def largest_deceleration(time: np.ndarray, speed: np.ndarray) -> float:
+    """Largest |dv/dt| [m/s^2] of the trolley over samples of time [s] and speed [m/s]."""
+    return float(np.max(np.abs(np.diff(speed) / np.diff(time)))) if len(time) > 1 else 0.0
 
 
-def check_rest(outcome: Outcome, graph: Graph, states: np.ndarray) -> None:
+def check_rest(outcome: Outcome, graph: Graph, trajectory) -> None:
     """Check the crane at rest when it was stopped, braked within a_max, within v_max."""
-    config = graph.config
+    config, states = graph.config, trajectory.state
     outcome.check('the trolley at rest (|v| <= 1 mm/s) when the run ends', graph.rest,
                   graph.rest is not None and graph.rest.startswith('at rest'))
-    deceleration = largest_deceleration(states, config.timing.t_0)
+    deceleration = largest_deceleration(trajectory.time, states[:, 1])
     outcome.check(f'|dv/dt| <= a_max = {config.limits.a_max} m/s^2',
                   f'{deceleration:.3g} m/s^2',
                   deceleration <= DECELERATION_MARGIN * config.limits.a_max)
@@ -166,7 +174,7 @@ def kill_mid_move(bench: Bench, node: str, mode: str) -> Outcome:
     if node == 'plant_node' or partial is None:    # the simulated crane is gone with the plant
         return outcome
     metrics, trajectory = partial
-    check_rest(outcome, graph, trajectory.state)
+    check_rest(outcome, graph, trajectory)
     outcome.check('the partial move is kept (metrics, complete: false)',
                   f'{metrics["ended_at_s"]:.3g} s of it', not metrics['complete'])
     outcome.lost = f'{metrics["lost_state_samples"]} ground-truth samples of the record'
@@ -263,7 +271,7 @@ def stale_estimate(bench: Bench) -> Outcome:
                   f'after {waited:.2f} s' if seen else 'none', seen and waited < 1.0)
     outcome.check('the move ends stopped, not at p_d',
                   f'p(T) = {metrics["final_position_m"]:.3f} m', not metrics['terminal_met'])
-    check_rest(outcome, graph, trajectory.state)
+    check_rest(outcome, graph, trajectory)
     return outcome
 
 
@@ -293,8 +301,9 @@ def recorder_killed(bench: Bench) -> Outcome:
     clock = SampleClock(config.timing.t_0)
     samples = sorted({clock.sample_at(stamp_ns(m.data))
                       for m in Bag(recovered).messages(['/state'])})
+    step = round(config.sensing.period / config.timing.t_0)        # the ground truth's
     kept = samples and samples[-1] >= flushed_by and \
-        len(samples) == samples[-1] - samples[0] + 1
+        samples == list(range(samples[0], samples[-1] + 1, step))
     outcome.check('bag recover keeps every sample published 1 s before the kill',
                   f'samples {samples[0]}-{samples[-1]}, kill at about {flushed_by + 2000}'
                   if samples else 'none', kept)
@@ -458,6 +467,13 @@ def interrupted(bench: Bench, number: signal.Signals) -> Outcome:
                   f'v = {metrics.get("final_velocity_mps")}, complete: '
                   f'{metrics.get("complete")}', metrics.get('complete') is False
                   and abs(metrics['final_velocity_mps']) <= 1e-3)
+    if (out / 'trajectory.csv').is_file():
+        rows = np.loadtxt(out / 'trajectory.csv', delimiter=',', skiprows=1, usecols=(0, 2),
+                          ndmin=2)
+        deceleration = largest_deceleration(rows[:, 0], rows[:, 1])
+        a_max = bench.config().limits.a_max
+        outcome.check(f'|dv/dt| <= a_max = {a_max} m/s^2 over the move and the stop',
+                      f'{deceleration:.3g} m/s^2', deceleration <= DECELERATION_MARGIN * a_max)
     outcome.check('the bag is finished', 'metadata.yaml' if (out / 'bag' / 'metadata.yaml')
                   .is_file() else 'no metadata.yaml', (out / 'bag' / 'metadata.yaml').is_file())
     return outcome
@@ -530,7 +546,7 @@ def run_row(fault: Fault, bench: Bench) -> Outcome:
     """Run one row; a row that breaks (an error the row did not expect) fails, saying why."""
     try:
         return fault.run(bench)
-    except (GraphError, OSError, ValueError, KeyError, IndexError, AttributeError,
+    except (GraphError, BagError, OSError, ValueError, KeyError, IndexError, AttributeError,
             subprocess.SubprocessError) as error:
         outcome = Outcome()
         outcome.check('the row runs to its end', f'{type(error).__name__}: {error}', False)

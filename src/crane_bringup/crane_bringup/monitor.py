@@ -1,6 +1,8 @@
 """The orchestrator's own node: graph readiness, the goal, and the ground-truth record."""
 
 from collections import Counter
+from functools import reduce
+import math
 import sys
 import threading
 import time as wall
@@ -225,6 +227,11 @@ class Monitor(SpunNode):
             raise GraphError(f'the plant published no metrics of the move within {timeout:.0f} '
                              's of its end')
         return self.move_metrics[start_sample]
+
+    def state_step(self) -> int:
+        """Plant samples between ground-truth samples (the plant's ground_truth_period)."""
+        received = sorted(self.samples)
+        return reduce(math.gcd, (b - a for a, b in zip(received, received[1:])), 0) or 1
 
     def latest_state(self) -> tuple:
         """[p, v, theta, omega] of the latest ground-truth sample received."""

@@ -340,7 +340,7 @@ class Graph:
         self.move_ended = True
         try:            # the ground truth as this process received it, for trajectory.csv
             trajectory, lost = sampled_trajectory(monitor.samples, start_sample, end_sample,
-                                                  config, fill_gaps=True)
+                                                  config, True, monitor.state_step())
         except LostSamplesError as error:
             raise GraphError(str(error)) from None
         latencies = monitor.latencies_ms
@@ -367,8 +367,8 @@ class Graph:
         if self.start_sample is None or monitor.latest_sample <= self.start_sample:
             return None
         trajectory, lost = sampled_trajectory(monitor.samples, self.start_sample,
-                                              monitor.latest_sample, self.config,
-                                              fill_gaps=True)
+                                              monitor.latest_sample, self.config, True,
+                                              monitor.state_step())
         metrics = partial_metrics(trajectory, self.config, self.config.mpc.alpha)
         metrics['lost_state_samples'] = lost
         return metrics, trajectory

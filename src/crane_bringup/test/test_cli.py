@@ -49,7 +49,7 @@ def test_demo_runs_the_graph_and_writes_the_metrics(tmp_path, capsys):
     assert f'energy_J                  {metrics["energy_J"]:.6g}' in printed
     with (tmp_path / 'trajectory.csv').open() as stream:
         rows = list(csv.reader(stream))
-    assert rows[0][:2] == ['time_s', 'position_m'] and len(rows) == 1 + 20001
+    assert rows[0][:2] == ['time_s', 'position_m'] and len(rows) == 1 + 2001    # 200 Hz
     assert float(rows[-1][1]) == pytest.approx(metrics['final_position_m'], abs=2e-3)
     # it recorded the run: the bag tools read it back
     bag = tmp_path / 'bag'

@@ -42,12 +42,16 @@ def compute_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -
     """
     time, state = trajectory.time, trajectory.state
     tolerances = config.metrics
-    end = int(round(config.task.T / config.timing.t_0))     # sample index of t = T
+    period = float(time[1] - time[0])      # t_0 for a simulated run, a recorded run's own
+
+    def index(seconds: float) -> int:
+        return max(0, int(round((seconds - time[0]) / period)))
+    end = index(config.task.T)                              # sample index of t = T
     position, velocity, swing = state[:, 0], state[:, 1], np.abs(state[:, 2])
     work = trajectory.actuating_force[:end] * np.diff(position[:end + 1])
     energy = float(np.sum(work))
     max_swing = float(np.max(swing[:end + 1]))
-    residual_start = int(round((config.task.T - tolerances.residual_window) / config.timing.t_0))
+    residual_start = index(config.task.T - tolerances.residual_window)
     after = swing[end + 1:]
     final = state[end]
     terminal_met = bool(abs(final[0] - config.task.p_d) <= tolerances.position_tolerance
@@ -81,7 +85,7 @@ def partial_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -
     when it ends before T, and the residual window shortened to fit; ``terminal_met`` is
     False, since the move did not end, and ``ended_at_s`` says where the record ends.
     """
-    covered = float(trajectory.time[-1] - trajectory.time[0])
+    covered = float(trajectory.time[-1])                # since the move's start
     task_time = min(config.task.T, covered)
     cut = replace(config, task=replace(config.task, T=task_time),
                   metrics=replace(config.metrics,

@@ -179,15 +179,17 @@ class LostSamplesError(ValueError):
 
 
 def sampled_trajectory(samples: dict[int, tuple], start: int, end: int, config,
-                       fill_gaps: bool) -> tuple[Trajectory, int]:
+                       fill_gaps: bool, step: int = 1) -> tuple[Trajectory, int]:
     """Rebuild the sampled run [start, end] from the ground truth (sample -> state, effort).
 
-    A sample's effort is the force that acted over the interval before it (as the plant node
-    publishes it). Where every sample must be there (``fill_gaps`` false), a lost one is an
-    error; a reader of the plant's samples may lose some, and then (``fill_gaps``) they are
-    interpolated, held at the ends, and counted.
+    The ground truth comes every ``step`` plant samples (at the multiples of it); the
+    trajectory has those samples, its time counted from ``start``. A sample's effort is the
+    force that acted over the interval before it (as the plant node publishes it). Where
+    every sample must be there (``fill_gaps`` false), a lost one is an error; a reader of the
+    plant's samples may lose some, and then (``fill_gaps``) they are interpolated, held at
+    the ends, and counted.
     """
-    indices = np.arange(start, end + 1)
+    indices = np.arange(-(-start // step) * step, end + 1, step)
     have = np.array([n in samples for n in indices])
     lost = int(np.sum(~have))
     if (lost and not fill_gaps) or not np.any(have[1:]):
@@ -200,6 +202,6 @@ def sampled_trajectory(samples: dict[int, tuple], start: int, end: int, config,
                        [samples[n][1] for n in known[known > start]])
     frictions = np.array([friction_force(v, config.friction) for v in states[:-1, 1]])
     zeros = np.zeros(len(forces))
-    return Trajectory(time=(np.arange(len(states))) * config.timing.t_0, state=states,
+    return Trajectory(time=(indices - start) * config.timing.t_0, state=states,
                       actuating_force=forces, friction=frictions, disturbance=zeros,
                       command=zeros, command_kind='acceleration'), lost

@@ -76,6 +76,9 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
                                1e-4, 10.0, read_only=True),
         'command_timeout': Spec('realtime: no command for this long [s] and the drive brakes '
                                 'to rest within a_max', float, 0.001, 60.0),
+        'ground_truth_period': Spec('period of the state topic [s], a whole multiple of t_0 '
+                                    'that divides sensing.period; 0: sensing.period, the rate '
+                                    'the sensor node takes', float, 0.0, 1.0, read_only=True),
         'lockstep_command_timeout': Spec('lockstep: no command at an instant for this long [s '
                                          'of wall time] and the drive brakes to rest', float,
                                          0.1, 600.0),

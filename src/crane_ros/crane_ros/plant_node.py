@@ -1,8 +1,9 @@
 """The plant simulator node: the nonlinear crane of crane_core, its drive and disturbances.
 
-Publishes ``state`` (sensor_msgs/JointState, every plant sample t_0: positions, velocities,
-and as the trolley's effort the actuating force that acted over the interval *before* the
-sample), ``actuating_force`` and ``disturbance`` (geometry_msgs/WrenchStamped, force.x [N]),
+Publishes ``state`` (sensor_msgs/JointState, every ``ground_truth_period``, by default the
+sensor's period: positions, velocities, and as the trolley's effort the actuating force that
+acted over the plant interval t_0 *before* the sample), ``actuating_force`` and
+``disturbance`` (geometry_msgs/WrenchStamped, force.x [N]),
 ``/clock`` every 10 ms of sim time, and ``move/metrics`` (diagnostic_msgs/DiagnosticStatus)
 once per move: the move's metrics from every integration step, so that they never depend on
 a reader keeping up. The move is the one the controller announces on ``goal/status``. Takes
@@ -31,6 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from crane_core.command_limits import acceleration_in_limits, force_in_limits
+from crane_core.config import ConfigError
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.metrics import MoveMetrics
 from crane_core.simulation import SimulatedCrane
@@ -56,6 +58,8 @@ class PlantNode(CraneNode):
         command_period = declare(self, 'command_period', timing.t_c)
         self.command_timeout = declare(self, 'command_timeout', 0.5)
         self.lockstep_command_timeout = declare(self, 'lockstep_command_timeout', 5.0)
+        self.samples_per_state = state_decimation(
+            declare(self, 'ground_truth_period', 0.0), self.config)
         self.add_on_set_parameters_callback(self._check_parameters)
         # the drive refuses what no controller within the limits sends
         self.accepts = (partial(acceleration_in_limits, limits=self.config.limits)
@@ -179,11 +183,12 @@ class PlantNode(CraneNode):
 
     def _publish_sample(self) -> None:
         sample, (p, v, theta, omega) = self.crane.sample, self.crane.state
-        try:
-            self.state_publisher.publish(joint_state(self.clock, sample, (p, theta),
-                                                     (v, omega), (self.last_force, 0.0)))
-        except RuntimeError:            # rclpy's RCLError: the middleware could not take it
-            self.health.count('dropped_states')
+        if sample % self.samples_per_state == 0:
+            try:
+                self.state_publisher.publish(joint_state(self.clock, sample, (p, theta),
+                                                         (v, omega), (self.last_force, 0.0)))
+            except RuntimeError:        # rclpy's RCLError: the middleware could not take it
+                self.health.count('dropped_states')
         if sample % self.samples_per_clock == 0:
             stamp = self.clock.stamp(sample)
             self.clock_publisher.publish(Clock(clock=stamp))
@@ -193,6 +198,23 @@ class PlantNode(CraneNode):
                 wrench.header.stamp = stamp
                 wrench.wrench.force.x = value
                 publisher.publish(wrench)
+
+
+def state_decimation(period: float, config) -> int:
+    """Return the plant samples per ``state`` sample: ``period`` [s], or 0 for the sensor's.
+
+    The sensor node takes every sample it acquires from ``state``, so the period must divide
+    sensing.period; it must be a whole multiple of t_0. ConfigError naming the parameter.
+    """
+    t_0, sensing = config.timing.t_0, config.sensing.period
+    period = period or sensing
+    samples = round(period / t_0)
+    if samples < 1 or abs(samples * t_0 - period) > 1e-12 \
+            or round(sensing / t_0) % samples:
+        raise ConfigError('--ros-args', 'ground_truth_period', f'must be a whole multiple of '
+                          f'timing.t_0 = {t_0} s that divides sensing.period = {sensing} s, '
+                          f'got {period} s')
+    return samples
 
 
 def main() -> None:
