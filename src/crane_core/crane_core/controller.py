@@ -92,30 +92,42 @@ def check_reachable(config: CraneConfig, distance: float) -> None:
 class CosineProfile(Controller):
     """Open-loop rest-to-rest move with a(t) = A sin(2 pi t / T), sampled every t_c.
 
-    p(T) = A T^2 / (2 pi) gives A = 2 pi p_d / T^2; the peak speed is 2 p_d / T. Acceleration
-    and jerk are zero at both ends, so a move much slower than the pendulum leaves little
-    swing. After T it commands zero: it does not correct anything.
+    Planned from where the move starts (``start``, or the first command's state): over the
+    distance d = p_d - p(0), p(T) - p(0) = A T^2 / (2 pi) gives A = 2 pi d / T^2, and the peak
+    speed is 2 |d| / T. Acceleration and jerk are zero at both ends, so a move much slower
+    than the pendulum leaves little swing. After T it commands zero: it does not correct
+    anything.
     """
 
     def __init__(self, config: CraneConfig):
-        task, limits = config.task, config.limits
         self.period = config.timing.t_c
-        self._duration = task.T
-        self._amplitude = 2.0 * math.pi * task.p_d / task.T**2
-        if abs(self._amplitude) > limits.a_max:
+        self._duration = config.task.T
+        self._target = config.task.p_d
+        self._limits = config.limits
+        self._amplitude: float | None = None       # planned at the start of the move
+
+    def start(self, state: Sequence[float]) -> None:
+        """Plan the move from ``state``; InfeasibleTaskError if it needs more than the limits."""
+        distance = self._target - float(state[0])
+        amplitude = 2.0 * math.pi * distance / self._duration**2
+        peak_speed = 2.0 * abs(distance) / self._duration
+        if abs(amplitude) > self._limits.a_max:
             raise InfeasibleTaskError(
-                f'the move needs a peak acceleration of {abs(self._amplitude):.4g} m/s^2, '
-                f'above limits.a_max = {limits.a_max} m/s^2')
-        if 2.0 * abs(task.p_d) / task.T > limits.v_max:
+                f'the move needs a peak acceleration of {abs(amplitude):.4g} m/s^2, '
+                f'above limits.a_max = {self._limits.a_max} m/s^2')
+        if peak_speed > self._limits.v_max:
             raise InfeasibleTaskError(
-                f'the move needs a peak speed of {2.0 * abs(task.p_d) / task.T:.4g} m/s, '
-                f'above limits.v_max = {limits.v_max} m/s')
+                f'the move needs a peak speed of {peak_speed:.4g} m/s, '
+                f'above limits.v_max = {self._limits.v_max} m/s')
+        self._amplitude = amplitude
 
     def command(self, time: float, state: Sequence[float]) -> float:
+        if self._amplitude is None:
+            self.start(state)
         if time >= self._duration:
             return 0.0
         # Mean of a(t) over the period starting at `time`, so that the held moves integrate
-        # to exactly p_d and zero speed at T.
+        # to exactly the distance and zero speed at T.
         w = 2.0 * math.pi / self._duration
         end = min(time + self.period, self._duration)
         return self._amplitude * (math.cos(w * time) - math.cos(w * end)) / (w * self.period)

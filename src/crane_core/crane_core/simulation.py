@@ -59,7 +59,8 @@ class Step:
 class SimulatedCrane:
     """The nonlinear crane of (1)-(4) with its drive, advanced one plant sample at a time."""
 
-    def __init__(self, config: CraneConfig, friction_compensation: bool = True):
+    def __init__(self, config: CraneConfig, friction_compensation: bool = True,
+                 state: tuple = (0.0, 0.0, 0.0, 0.0)):
         self._config = config
         self._t_0 = config.timing.t_0
         self._schedule = ParameterSchedule(config.plant, config.changes)
@@ -68,7 +69,7 @@ class SimulatedCrane:
         self._measured = config.sensing.parameter_changes == 'measured'
         self.plant = self.drive_plant = config.plant
         self.sample = 0
-        self.state = (0.0, 0.0, 0.0, 0.0)
+        self.state = tuple(float(x) for x in state)     # [p, v, theta, omega]
         self.command_kind, self.command = 'force', 0.0
         self.braking = False
 
@@ -122,8 +123,8 @@ class SimulatedCrane:
 
 
 def simulate(config: CraneConfig, controller: Controller, friction_compensation: bool = True,
-             supervised: bool = True) -> Trajectory:
-    """Run the task from rest at p = 0 over [0, T] and the hold window after it.
+             supervised: bool = True, start_state: tuple = (0.0, 0.0, 0.0, 0.0)) -> Trajectory:
+    """Run the task from ``start_state`` (default at rest at p = 0) over [0, T] and its hold.
 
     The controller is driven by a ``Move`` (crane_core.move): commands limited, and with
     ``supervised`` the move stopped when the crane leaves the limits; ``stop_reason`` of the
@@ -131,17 +132,17 @@ def simulate(config: CraneConfig, controller: Controller, friction_compensation:
     with a NumericalError at that sample.
     """
     with numeric_errors('the simulation'):
-        return _simulate(config, controller, friction_compensation, supervised)
+        return _simulate(config, controller, friction_compensation, supervised, start_state)
 
 
 def _simulate(config: CraneConfig, controller: Controller, friction_compensation: bool,
-              supervised: bool) -> Trajectory:
+              supervised: bool, start_state: tuple) -> Trajectory:
     t_0 = config.timing.t_0
     move = Move(config, controller, 0, supervised)
     samples = round((config.task.T + config.metrics.hold_window) / t_0)
-    crane = SimulatedCrane(config, friction_compensation)
+    crane = SimulatedCrane(config, friction_compensation, start_state)
     sensors = None if config.sensing.ideal else SensorModel(config)
-    estimator = None if config.sensing.ideal else StateEstimator(config)
+    estimator = None if config.sensing.ideal else StateEstimator(config, start_state)
 
     states = np.empty((samples + 1, 4))
     forces, frictions, disturbances, commands = (np.empty(samples) for _ in range(4))

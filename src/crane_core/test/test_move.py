@@ -111,3 +111,16 @@ def test_the_safe_stop_closed_on_the_state_ends_at_rest(config):
     assert commands == [-config.limits.a_max] * 2 and not stop.at_rest
     assert stop.command(0.0, (0.0, 0.01, 0.0, 0.0)) == pytest.approx(-0.1)   # 0 at its end
     assert stop.at_rest
+
+
+@pytest.mark.parametrize('name', CONTROLLER_NAMES)
+def test_a_move_is_the_same_wherever_it_starts(load, name):
+    # Moves back to back start where the last one ended. The profile planned its amplitude
+    # from p_d as if the move started at 0: sent from 0.4 m back to 0, it stood still.
+    move = ('task.T=5', 'metrics.residual_window=1', 'metrics.hold_window=0.5')
+    back = load('task.p_d=0.0', *move)
+    returned = simulate(back, make_controller(name, back), start_state=(0.4, 0.0, 0.0, 0.0))
+    away = load('task.p_d=-0.4', *move)
+    from_zero = simulate(away, make_controller(name, away))
+    shifted = returned.state - np.array([0.4, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(shifted, from_zero.state, rtol=0.0, atol=1e-9)

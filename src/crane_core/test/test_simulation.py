@@ -83,10 +83,13 @@ def test_bad_controllers_are_rejected(config):
 
 
 def test_profile_rejects_an_infeasible_task(load):
+    at_rest = (0.0, 0.0, 0.0, 0.0)
     with pytest.raises(InfeasibleTaskError, match='limits.a_max'):
-        CosineProfile(load('task.T=1', 'metrics.residual_window=0.5'))
+        CosineProfile(load('task.T=1', 'metrics.residual_window=0.5')).start(at_rest)
     with pytest.raises(InfeasibleTaskError, match='limits.v_max'):
-        CosineProfile(load('limits.v_max=0.15'))
+        CosineProfile(load('limits.v_max=0.15')).start(at_rest)
+    # the distance from where the move starts counts, not p_d: 0.6 m from 0.5 m is 0.1 m
+    CosineProfile(load('limits.v_max=0.15')).start((0.5, 0.0, 0.0, 0.0))
 
 
 def test_command_pair_keeps_every_command_within_the_limits(config):
