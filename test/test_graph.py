@@ -67,6 +67,9 @@ def test_switching_controllers_only_while_idle(graph, short_move):
                              'open_loop').successful
         refused = set_parameter(monitor, 'crane_controller', 'controller_type', 'no_such')
         assert not refused.successful and 'must be one of' in refused.reason
+        # the lockstep plant steps every 0.1 s, the MPC's period: zv's 0.01 s would stall it
+        faster = set_parameter(monitor, 'crane_controller', 'controller_type', 'zv')
+        assert not faster.successful and 'zv runs every 0.01 s' in faster.reason
         start = running.send_goal(0.2, 3.0)
         during = set_parameter(monitor, 'crane_controller', 'controller_type', 'mpc')
         assert not during.successful and 'a move is running' in during.reason

@@ -83,7 +83,7 @@ def params_file(options: RunOptions, config: CraneConfig) -> Path:
         'crane_estimator': {'command_period': period,
                             'wait_for_commands': options.mode == 'lockstep'},
         'crane_controller': {'mode': options.mode, 'controller_type': options.controller,
-                             'alpha': config.mpc.alpha},
+                             'alpha': config.mpc.alpha, 'command_period': period},
     }
     if options.bag:
         nodes['crane_recorder'] = {

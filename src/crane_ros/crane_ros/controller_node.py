@@ -14,8 +14,10 @@ A goal the controller cannot do within the limits is rejected with the reason
 when the crane leaves the limits or the controller fails. ``controller_type`` and ``alpha``
 may change while no move runs. In ``lockstep`` mode a command is computed for each estimate
 stamped at a command instant; in ``realtime`` mode on a timer, and no estimate received for
-``estimate_timeout`` (steady time) stops the move too. At SIGINT or SIGTERM the node brings
-the crane to rest before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
+``estimate_timeout`` (steady time) stops the move too. A lockstep plant steps one
+``command_period`` at a time, fixed at its start, so a switch to a controller of another
+period is rejected with the reason. At SIGINT or SIGTERM the node brings the crane to rest
+before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
 """
 
 import time as wall
@@ -28,7 +30,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Command, Move
-from crane_core.registry import CONTROLLER_NAMES, start_controller
+from crane_core.registry import CONTROLLER_NAMES, make_controller, start_controller
 from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_of, JOINTS,
                                 LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS, SampleClock)
 from crane_ros.runtime import (CraneNode, declare, load_crane_config, main_for,
@@ -47,6 +49,8 @@ class ControllerNode(CraneNode):
         self.alpha = declare(self, 'alpha', self.config.mpc.alpha)
         self.estimate_timeout = declare(self, 'estimate_timeout', 0.3)
         self.mode = declare(self, 'mode', 'lockstep')
+        self.command_period = declare(self, 'command_period',
+                                      make_controller(self.controller_type, self.config).period)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.clock = SampleClock(self.config.timing.t_0)
         self.move: Move | None = None
@@ -60,7 +64,7 @@ class ControllerNode(CraneNode):
         self.dropped_inputs = 0
         self.deadline_misses = 0
         self.softened_periods = 0
-        self.latencies_ms: list[float] = []
+        self.latency_ms = 0.0           # of the latest command: estimate in, command out
         self.accel_publisher = self.create_publisher(AccelStamped, 'cmd/accel', RELIABLE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'cmd/force', RELIABLE_QOS)
         self.plan_publisher = self.create_publisher(JointTrajectory, 'plan', RELIABLE_QOS)
@@ -99,12 +103,30 @@ class ControllerNode(CraneNode):
                 if self._moving():
                     return SetParametersResult(
                         successful=False, reason='a move is running: switch when it is over')
+                mismatch = self._period_mismatch(parameter.value)
+                if mismatch:
+                    return SetParametersResult(successful=False, reason=mismatch)
                 self.controller_type = parameter.value
             elif parameter.name == 'alpha':
                 if self._moving():
                     return SetParametersResult(successful=False, reason='a move is running')
                 self.alpha = parameter.value
         return SetParametersResult(successful=True)
+
+    def _period_mismatch(self, name: str) -> str | None:
+        """Say why the lockstep plant cannot run the controller ``name``, or None.
+
+        It waits at every command instant of its ``command_period`` for the command stamped
+        with it: a controller of another period leaves it waiting until its command timeout.
+        """
+        if self.mode != 'lockstep':
+            return None
+        period = make_controller(name, self.config).period
+        if abs(period - self.command_period) <= 1e-9:
+            return None
+        return (f'{name} runs every {period:g} s, and the lockstep plant steps every '
+                f'{self.command_period:g} s (its command_period, fixed at its start): run {name} '
+                'in a graph of its own')
 
     def _on_goal(self, message: JointTrajectory) -> None:
         if self.estimate is None:                 # decided on the first estimate
@@ -200,7 +222,7 @@ class ControllerNode(CraneNode):
             self.get_logger().error(f'move stopped, braking to rest: {self.reported_stop}')
         stamp = self.clock.stamp(sample)
         self.last_command = (sample, *self._publish_command(stamp, command))
-        self.latencies_ms.append(1e3 * (wall.perf_counter() - received))
+        self.latency_ms = 1e3 * (wall.perf_counter() - received)
         self.next_command = sample + self.move.samples_per_command
         self._publish_plan(stamp)
         self._publish_step_health(stamp)
@@ -269,7 +291,7 @@ class ControllerNode(CraneNode):
                   'softened_periods': self.softened_periods,
                   'deadline_misses': self.deadline_misses,
                   'dropped_inputs': self.dropped_inputs,
-                  'latency_ms': f'{self.latencies_ms[-1]:.4f}'}
+                  'latency_ms': f'{self.latency_ms:.4f}'}
         if report is not None:
             values.update(solver_status=report.status, iterations=report.iterations,
                           solve_time_ms=f'{1e3 * report.solve_time_s:.4f}')

@@ -96,6 +96,9 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
         'estimate_timeout': Spec('realtime: no estimate received for this long stops the '
                                  'crane [s]', float, 0.001, 10.0),
         'mode': Spec('lockstep or realtime', str, choices=MODES, read_only=True),
+        'command_period': Spec("the plant's period of the commands [s]: lockstep, a "
+                               'controller_type of another period is refused', float, 1e-4,
+                               10.0, read_only=True),
     },
     'crane_recorder': {
         'topics': Spec('topics to record (relative or absolute)', list, read_only=True),
