@@ -149,8 +149,7 @@ def test_watchdogs_stop_the_crane(graph):
         estimator.send_signal(signal.SIGSTOP)                 # estimates go stale
         try:
             assert monitor.wait_for(lambda: any(
-                level == b'\x02' and 'safe stop' in text
-                for _, level, text in monitor.statuses), 10.0)
+                'safe stop' in text for text in monitor.errors_of('crane_controller')), 10.0)
         finally:
             estimator.send_signal(signal.SIGCONT)
         controller = running.processes.running['controller_node']

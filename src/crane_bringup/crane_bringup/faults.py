@@ -125,11 +125,6 @@ def check_rest(outcome: Outcome, graph: Graph, states: np.ndarray) -> None:
                   speed <= config.limits.v_max)
 
 
-def errors_of(graph: Graph, node: str) -> list[str]:
-    return [text for name, level, text in graph.monitor.statuses
-            if name == node and level == b'\x02']
-
-
 def kill_mid_move(bench: Bench, node: str, mode: str) -> Outcome:
     """SIGKILL ``node`` 1.5 s into a move: a watchdog acts, the run names it, the crane rests.
 
@@ -151,9 +146,9 @@ def kill_mid_move(bench: Bench, node: str, mode: str) -> Outcome:
                           f'{monitor.counter("command_timeouts")} timeouts', acted)
         else:
             acted = monitor.wait_for(lambda: any(
-                'stale' in text for text in errors_of(graph, 'crane_controller')), 2.0)
+                'stale' in text for text in graph.monitor.errors_of('crane_controller')), 2.0)
             outcome.check("the controller's estimate timeout stops the move (ERROR)",
-                          next((text for text in errors_of(graph, 'crane_controller')
+                          next((text for text in graph.monitor.errors_of('crane_controller')
                                 if 'stale' in text), 'no such ERROR'), acted)
         try:
             graph.finish_move()
@@ -235,7 +230,7 @@ def sensor_dropout(bench: Bench) -> Outcome:
     with graph:
         graph.wait_connected()
         metrics, _ = graph.run_move()
-        stops = errors_of(graph, 'crane_controller')         # before the stop's own
+        stops = graph.monitor.errors_of('crane_controller')         # before the stop's own
     completes(outcome, metrics)
     lost = graph.monitor.counter('lost_measurements')
     outcome.check('the 100 lost samples are counted', f'{lost} lost_measurements', lost >= 100)
@@ -254,7 +249,7 @@ def stale_estimate(bench: Bench) -> Outcome:
         stopped_at = wall.monotonic()
         try:
             seen = graph.monitor.wait_for(lambda: any(
-                'stale' in text for text in errors_of(graph, 'crane_controller')), 10.0)
+                'stale' in text for text in graph.monitor.errors_of('crane_controller')), 10.0)
             waited = wall.monotonic() - stopped_at
         finally:
             estimator.send_signal(signal.SIGCONT)

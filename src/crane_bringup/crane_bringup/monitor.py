@@ -1,4 +1,9 @@
-"""The orchestrator's own node: graph readiness, the goal, and the ground-truth record."""
+"""The orchestrator's own node: graph readiness, the goal, and the ground-truth record.
+
+What it keeps is bounded, so that one graph can run moves for as long as it is asked to
+(``./crane soak``): the ground truth and the command latencies from the current move's start
+on, the plant's metrics of the current move, and each node's latest distinct ERRORs.
+"""
 
 from collections import Counter
 import sys
@@ -23,6 +28,8 @@ EXPECTED = {
     'goal': (1, 1), 'move/metrics': (1, 1),
 }
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
+IDLE_SAMPLES = 10_000   # ground-truth samples kept before the first move (5 s)
+ERRORS_KEPT = 100       # per node, its latest distinct ERRORs on /diagnostics
 
 
 def events_executor(context: rclpy.Context):
@@ -102,14 +109,16 @@ class Monitor(SpunNode):
         self.recording = recording      # wait for the recorder to take every topic
         self.clock = SampleClock(config.timing.t_0)
         self.samples_per_period = round(config.timing.t_c / config.timing.t_0)
-        self.samples: dict[int, tuple] = {}
+        self.samples: dict[int, tuple] = {}        # sample -> (state, effort), see _forget
+        self.oldest_kept = 0                        # no sample before this one is kept
+        self.move_start: int | None = None          # the current move's first sample
         self.latest_sample = -1
         self.estimates = 0
         self.goal_status: DiagnosticStatus | None = None
         self.move_metrics: dict[int, dict] = {}        # start sample -> the plant's metrics
         self.health: dict[str, dict[str, str]] = {}
-        self.statuses: list[tuple[str, bytes, str]] = []
-        self.latencies_ms: list[float] = []
+        self.errors: dict[str, tuple[str, ...]] = {}   # node -> its latest distinct ERRORs
+        self.latencies_ms: list[float] = []            # of the current move's commands
         self.node.create_subscription(JointState, 'state', self._on_state, STATE_QOS,
                                       raw=True)
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
@@ -131,7 +140,23 @@ class Monitor(SpunNode):
         if sample > self.latest_sample:
             self.latest_sample = sample
             if sample % self.samples_per_period == 0:
+                self._forget_samples()
                 self._notify()
+
+    def _forget_samples(self) -> None:
+        """Drop the ground truth before the current move's start.
+
+        Before the first move, keep the latest IDLE_SAMPLES to IDLE_SAMPLES twice over (the
+        dictionary is rebuilt once per IDLE_SAMPLES, not at every period). Run in the spin
+        thread, the only writer: readers see one dictionary or the next, never a half-built.
+        """
+        if self.move_start is not None:
+            keep_from, slack = self.move_start, 0
+        else:
+            keep_from, slack = self.latest_sample - IDLE_SAMPLES, IDLE_SAMPLES
+        if keep_from - self.oldest_kept > slack:
+            self.samples = {n: x for n, x in self.samples.items() if n >= keep_from}
+            self.oldest_kept = keep_from
 
     def _on_estimate(self, message: JointState) -> None:
         self.estimates += 1
@@ -144,7 +169,9 @@ class Monitor(SpunNode):
     def _on_metrics(self, message: DiagnosticStatus) -> None:
         move = metrics_of(message)
         if move is not None:
-            self.move_metrics[move[0]] = move[1]
+            current = self.move_start if self.move_start is not None else move[0]
+            self.move_metrics = {start: metrics for start, metrics in self.move_metrics.items()
+                                 if start >= current} | {move[0]: move[1]}
             self._notify()
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
@@ -152,14 +179,23 @@ class Monitor(SpunNode):
         for status in message.status:
             values = {value.key: value.value for value in status.values}
             self.health[status.name] = values
-            self.statuses.append((status.name, status.level, status.message))
+            errors = self.errors.get(status.name, ())
+            if status.level == DiagnosticStatus.ERROR and errors[-1:] != (status.message,):
+                self.errors[status.name] = (*errors[1 - ERRORS_KEPT:], status.message)
             if 'latency_ms' in values and status.message != 'idle':
                 self.latencies_ms.append(float(values['latency_ms']))
 
+    def errors_of(self, node_name: str) -> tuple[str, ...]:
+        """Return the ERRORs ``node_name`` reported on /diagnostics, oldest first.
+
+        The latest ERRORS_KEPT, each repeat in a row once (a stopped controller says its
+        reason every period).
+        """
+        return self.errors.get(node_name, ())
+
     def last_error(self, node_name: str) -> str | None:
         """Return the last ERROR that ``node_name`` reported on /diagnostics, if any."""
-        errors = [text for name, level, text in self.statuses
-                  if name == node_name and level == DiagnosticStatus.ERROR]
+        errors = self.errors_of(node_name)
         return errors[-1] if errors else None
 
     def foreign_nodes(self) -> list[str]:
@@ -201,10 +237,12 @@ class Monitor(SpunNode):
         point.time_from_start.sec = int(duration)
         point.time_from_start.nanosec = round((duration - int(duration)) * 1e9)
         goal.points.append(point)
+        self.latencies_ms = []
         status = self.answer_to(goal, timeout, check)
         if status.level != DiagnosticStatus.OK:
             raise GraphError(status.message)
-        return int(dict((v.key, v.value) for v in status.values)['start_sample'])
+        self.move_start = int(dict((v.key, v.value) for v in status.values)['start_sample'])
+        return self.move_start
 
     def answer_to(self, goal: JointTrajectory, timeout: float, check) -> DiagnosticStatus:
         """Publish ``goal`` and return the controller's answer on goal/status."""

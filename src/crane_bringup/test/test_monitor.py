@@ -1,0 +1,66 @@
+"""The run's monitor keeps what the current move needs, however many moves a graph runs."""
+
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import pytest
+from rclpy.serialization import serialize_message
+
+from crane_bringup.domain import claim_domain
+from crane_bringup.monitor import ERRORS_KEPT, IDLE_SAMPLES, Monitor
+from crane_core.config import load_config
+from crane_ros.messages import joint_state, metrics_status
+
+CONFIG = Path(__file__).resolve().parents[3] / 'config'
+
+
+@pytest.fixture
+def monitor(monkeypatch):
+    """Return a Monitor on a domain of its own, no graph: the tests hand it the messages."""
+    claim = claim_domain()
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(claim.domain_id))
+    watching = Monitor(load_config(CONFIG / 'crane.yaml'))
+    yield watching
+    watching.close()
+    claim.release()
+
+
+def receive_samples(monitor: Monitor, samples: range) -> None:
+    for sample in samples:
+        monitor._on_state(bytes(serialize_message(joint_state(
+            monitor.clock, sample, (1e-6 * sample, 0.0), (0.0, 0.0), (0.0, 0.0)))))
+
+
+def test_the_ground_truth_is_kept_from_the_current_move_on(monitor):
+    receive_samples(monitor, range(3 * IDLE_SAMPLES))              # before any move
+    assert IDLE_SAMPLES <= len(monitor.samples) <= 2 * IDLE_SAMPLES
+    assert monitor.latest_state()[0] == pytest.approx(1e-6 * (3 * IDLE_SAMPLES - 1))
+    for start in (3 * IDLE_SAMPLES, 5 * IDLE_SAMPLES):              # two moves in a row
+        monitor.move_start = start
+        receive_samples(monitor, range(start, start + 2 * IDLE_SAMPLES))
+        assert min(monitor.samples) == start
+        assert len(monitor.samples) == 2 * IDLE_SAMPLES            # none of the move lost
+
+
+def test_the_plant_metrics_of_earlier_moves_are_dropped(monitor):
+    for start in (0, 7000, 14000):
+        monitor.move_start = start
+        monitor._on_metrics(metrics_status(start, {'arrival_time_s': 2.9}))
+    assert monitor.move_metrics == {14000: {'arrival_time_s': 2.9}}
+
+
+def test_each_node_keeps_its_latest_distinct_errors(monitor):
+    def report(node: str, text: str) -> None:
+        monitor._on_diagnostics(DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.ERROR, name=node, message=text)]))
+    for number in range(3 * ERRORS_KEPT):
+        report('crane_controller', f'safe stop {number}')
+        report('crane_controller', f'safe stop {number}')      # said again every period
+    report('crane_recorder', 'disk full')
+    monitor._on_diagnostics(DiagnosticArray(status=[DiagnosticStatus(
+        level=DiagnosticStatus.OK, name='crane_recorder', message='running')]))
+    errors = monitor.errors_of('crane_controller')
+    assert len(errors) == ERRORS_KEPT and errors[-1] == f'safe stop {3 * ERRORS_KEPT - 1}'
+    assert len(set(errors)) == ERRORS_KEPT
+    assert monitor.last_error('crane_recorder') == 'disk full'
+    assert monitor.last_error('crane_sensors') is None
