@@ -90,13 +90,15 @@ def check_reachable(config: CraneConfig, distance: float) -> None:
 
 
 class CosineProfile(Controller):
-    """Open-loop rest-to-rest move with a(t) = A sin(2 pi t / T), sampled every t_c.
+    """Open-loop move to rest at p_d with a(t) = A sin(w t) + B (1 - cos(w t)), w = 2 pi / T.
 
-    Planned from where the move starts (``start``, or the first command's state): over the
-    distance d = p_d - p(0), p(T) - p(0) = A T^2 / (2 pi) gives A = 2 pi d / T^2, and the peak
-    speed is 2 |d| / T. Acceleration and jerk are zero at both ends, so a move much slower
-    than the pendulum leaves little swing. After T it commands zero: it does not correct
-    anything.
+    Planned from where the move starts (``start``, or the first command's state), at p(0)
+    with speed v(0): the sine term moves the trolley, the ramp term takes the start speed
+    away. Over [0, T] the sine adds no speed and A T^2 / (2 pi) of distance, the ramp B T and
+    B T^2 / 2, so B = -v(0) / T and A = 2 pi (p_d - p(0) - v(0) T / 2) / T^2. From rest that
+    is the plain sine, A = 2 pi p_d / T^2 with a peak speed of 2 p_d / T. Acceleration is zero
+    at both ends, so a move much slower than the pendulum leaves little swing. After T it
+    commands zero: it does not correct anything.
     """
 
     def __init__(self, config: CraneConfig):
@@ -104,22 +106,30 @@ class CosineProfile(Controller):
         self._duration = config.task.T
         self._target = config.task.p_d
         self._limits = config.limits
-        self._amplitude: float | None = None       # planned at the start of the move
+        self._amplitude: float | None = None       # A and B, planned at the start
+        self._ramp = 0.0
 
     def start(self, state: Sequence[float]) -> None:
-        """Plan the move from ``state``; InfeasibleTaskError if it needs more than the limits."""
-        distance = self._target - float(state[0])
-        amplitude = 2.0 * math.pi * distance / self._duration**2
-        peak_speed = 2.0 * abs(distance) / self._duration
-        if abs(amplitude) > self._limits.a_max:
+        """Plan the move from ``state``; InfeasibleTaskError if it needs more than the limits.
+
+        The limits are checked on bounds of the peaks, exact from rest: |a| <= |A| + 2 |B|
+        and |v| <= |v(0)| + 2 |A| / w + |B| T.
+        """
+        duration = self._duration
+        distance, speed = self._target - float(state[0]), float(state[1])
+        ramp = -speed / duration
+        amplitude = 2.0 * math.pi * (distance - 0.5 * speed * duration) / duration**2
+        peak_accel = abs(amplitude) + 2.0 * abs(ramp)
+        peak_speed = 2.0 * abs(speed) + abs(amplitude) * duration / math.pi
+        if peak_accel > self._limits.a_max:
             raise InfeasibleTaskError(
-                f'the move needs a peak acceleration of {abs(amplitude):.4g} m/s^2, '
+                f'the move needs a peak acceleration of {peak_accel:.4g} m/s^2, '
                 f'above limits.a_max = {self._limits.a_max} m/s^2')
         if peak_speed > self._limits.v_max:
             raise InfeasibleTaskError(
                 f'the move needs a peak speed of {peak_speed:.4g} m/s, '
                 f'above limits.v_max = {self._limits.v_max} m/s')
-        self._amplitude = amplitude
+        self._amplitude, self._ramp = amplitude, ramp
 
     def command(self, time: float, state: Sequence[float]) -> float:
         if self._amplitude is None:
@@ -130,7 +140,9 @@ class CosineProfile(Controller):
         # to exactly the distance and zero speed at T.
         w = 2.0 * math.pi / self._duration
         end = min(time + self.period, self._duration)
-        return self._amplitude * (math.cos(w * time) - math.cos(w * end)) / (w * self.period)
+        sine = (math.cos(w * time) - math.cos(w * end)) / w
+        ramp = (end - time) - (math.sin(w * end) - math.sin(w * time)) / w
+        return (self._amplitude * sine + self._ramp * ramp) / self.period
 
 
 def config_for_goal(config: CraneConfig, target: float, duration: float) -> CraneConfig:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from crane_core.controller import Controller, InfeasibleTaskError, SafeStop
+from crane_core.metrics import compute_metrics
 from crane_core.move import Move, Supervisor
 from crane_core.registry import BASELINE_NAMES, CONTROLLER_NAMES, make_controller, \
     start_controller
@@ -124,3 +125,13 @@ def test_a_move_is_the_same_wherever_it_starts(load, name):
     from_zero = simulate(away, make_controller(name, away))
     shifted = returned.state - np.array([0.4, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(shifted, from_zero.state, rtol=0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('name', ['mpc', 'open_loop', 'profile', 'zv'])
+def test_a_move_from_a_slowly_moving_swinging_crane_arrives(load, name):
+    # A move starts where the last one left the crane: creeping at 0.4 mm/s and swinging.
+    # The open-loop profile planned rest to rest and kept the creep: 1.4 mm short.
+    config = load('task.p_d=0.2', 'task.T=3', 'metrics.residual_window=1',
+                  'metrics.hold_window=0.5')
+    run = simulate(config, make_controller(name, config), start_state=(0.0, -4e-4, 3e-3, 0.0))
+    assert compute_metrics(run, config, config.mpc.alpha)['arrival_time_s'] is not None
