@@ -10,6 +10,7 @@ from sensor_msgs.msg import JointState
 
 from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.orchestrate import GraphError
+from crane_core.controller import config_for_goal
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
@@ -23,16 +24,36 @@ def test_lockstep_run_is_the_batch_run(scenario, controller, graph):
     with running:
         running.wait_connected()
         metrics, _ = running.run_move()
-    batch = compute_metrics(simulate(config, make_controller(controller, config)), config,
-                            config.mpc.alpha)
+    assert_batch_metrics(metrics, config, simulate(config, make_controller(controller, config)))
+    assert metrics['dropped_inputs'] == 0
+    assert running.unclean_exits() == {}                        # stopped by SIGINT, cleanly
+
+
+def assert_batch_metrics(metrics: dict, config, batch_run) -> None:
+    """Assert that a graph's move has the metrics of ``batch_run`` (1e-6)."""
+    batch = compute_metrics(batch_run, config, config.mpc.alpha)
     for key in METRIC_KEYS:
         if isinstance(batch[key], float):
             assert metrics[key] == pytest.approx(batch[key], abs=1e-6), key
         else:
             assert metrics[key] == batch[key], key
     assert metrics['terminal_met'] is batch['terminal_met']
-    assert metrics['dropped_inputs'] == 0
-    assert running.unclean_exits() == {}                        # stopped by SIGINT, cleanly
+
+
+def test_a_later_move_is_the_batch_run_from_where_the_last_one_ended(graph, short_move):
+    # After a move the controller holds the crane, a command every period. The next goal
+    # started at the instant the holding command had already answered, so the plant applied
+    # that one instead of the move's first: an open-loop move then missed by millimetres.
+    config, running = graph(*short_move, 'sensing.ideal=true', controller='profile')
+    with running:
+        running.wait_connected()
+        running.run_move()
+        running.config = config_for_goal(config, 0.0, config.task.T)
+        metrics, trajectory = running.run_move()
+    back = running.config
+    assert_batch_metrics(metrics, back, simulate(back, make_controller('profile', back),
+                                                 start_state=tuple(trajectory.state[0])))
+    assert metrics['arrival_time_s'] is not None
 
 
 def test_stopping_in_the_middle_of_a_move_stops_every_node_cleanly(graph, short_move, tmp_path):

@@ -58,7 +58,7 @@ class ControllerNode(CraneNode):
         self.next_command = 0           # sample of the next command instant
         self.estimate: tuple[int, tuple, float] | None = None   # (sample, state, wall s)
         self.stale_ticks = 0            # realtime: ticks in a row with no recent estimate
-        self.pending_goal: JointTrajectory | None = None
+        self.pending_goals: list[JointTrajectory] = []      # decided on the next estimate
         self.last_command: tuple | None = None      # (sample, accel, force messages)
         self.reported_stop: str | None = None
         self.dropped_inputs = 0
@@ -129,8 +129,8 @@ class ControllerNode(CraneNode):
                 'in a graph of its own')
 
     def _on_goal(self, message: JointTrajectory) -> None:
-        if self.estimate is None:                 # decided on the first estimate
-            self.pending_goal = message
+        if self.estimate is None or not self._can_start_at(self.estimate[0]):
+            self.pending_goals.append(message)
             return
         try:
             if self._moving():
@@ -159,6 +159,23 @@ class ControllerNode(CraneNode):
         if self.mode == 'lockstep':
             self._command(sample, state, wall.perf_counter())
 
+    def _can_start_at(self, sample: int) -> bool:
+        """Say whether a move can start at ``sample``: in lockstep, an instant the plant waits at.
+
+        The lockstep plant waits at every multiple of its command period until it has the
+        command stamped with it. After a move the last controller holds the crane, a command
+        an instant: a goal that comes once the instant of the latest estimate was answered
+        starts at the next one. Started at the answered instant, its first command came too
+        late for the plant, which had applied the holding one instead (an open-loop profile
+        then missed its target by 6 mm); started between instants (ideal sensing estimates
+        every sensor period), the plant waited for a command that never came.
+        """
+        if self.mode != 'lockstep':
+            return True
+        answered = self.last_command is not None and self.last_command[0] == sample
+        return sample % round(self.command_period / self.config.timing.t_0) == 0 \
+            and not answered
+
     # -- commands --------------------------------------------------------------------------
     def _on_estimate(self, message: JointState) -> None:
         received = wall.perf_counter()
@@ -168,9 +185,10 @@ class ControllerNode(CraneNode):
             self.dropped_inputs += 1
             return
         self.estimate = (sample, state, received)
-        if self.pending_goal is not None:
-            goal, self.pending_goal = self.pending_goal, None
-            self._on_goal(goal)
+        if self.pending_goals and self._can_start_at(sample):
+            goals, self.pending_goals = self.pending_goals, []
+            for goal in goals:              # the first one accepted makes the others wait
+                self._on_goal(goal)
             return
         if self.mode == 'lockstep' and self.move is not None:
             if sample == self.next_command:
