@@ -405,6 +405,35 @@ def run_faults(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def run_soak(args: argparse.Namespace) -> int:
+    from crane_bringup import orchestrate, soak
+    try:
+        graph = soak.soak_graph(config_dir(), Path(args.out))
+        result = soak.run(graph, args.moves,
+                          lambda move: print(soak.format_move(move, args.moves), flush=True))
+    except orchestrate.GraphError as error:          # the graph could not start
+        print(f'crane: {error}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:                         # the graph was stopped on the way out
+        print('crane: the soak was interrupted', file=sys.stderr)
+        return 130
+    print(soak.format_report(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(soak.as_json(result), indent=2) + '\n')
+        print(f'wrote {args.json}')
+    return 0 if result.outcome.passed else 1
+
+
+def soak_moves(text: str) -> int:
+    """Return the number of moves of a soak: more than the move its growth is measured from."""
+    from crane_bringup.soak import BASELINE_MOVE
+    if not text.isdigit() or int(text) <= BASELINE_MOVE:
+        raise argparse.ArgumentTypeError(f'must be a whole number above {BASELINE_MOVE} '
+                                         f'(growth is measured from move {BASELINE_MOVE} on), '
+                                         f'got {text!r}')
+    return int(text)
+
+
 def energy_law(name: str) -> str:
     if name not in ('e2', 'tke', 'eem'):
         raise argparse.ArgumentTypeError(f'{name!r} is not one of e2, tke, eem')
@@ -557,6 +586,14 @@ def parser() -> argparse.ArgumentParser:
     faults.add_argument('--json', help='also write the results to this JSON file')
     faults.add_argument('--out', default='out/faults', help='output directory (a folder a row)')
     faults.set_defaults(handler=run_faults, alpha=None, destinations=json_and_out)
+    soak = commands.add_parser('soak', help='N moves there and back in one node graph, the '
+                               'controller switched between moves: every move must arrive, '
+                               'and no process may die or grow')
+    soak.add_argument('--moves', type=soak_moves, default=100, metavar='N',
+                      help='moves to run (default 100)')
+    soak.add_argument('--json', help='also write the results to this JSON file')
+    soak.add_argument('--out', default='out/soak', help='output directory (the node logs)')
+    soak.set_defaults(handler=run_soak, alpha=None, destinations=json_and_out)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')
