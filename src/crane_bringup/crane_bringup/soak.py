@@ -11,8 +11,8 @@ left the crane: the MPC and the ZV and ZVD shapers, which feed the position back
 hold; the energy laws end 2-10 cm short; ZVD's shaper takes 1.7 s, so it needs T = 4 s for
 0.2 m. The open-loop ones (profile, open_loop) arrive from rest, but a move starts where
 the last one ended, with the estimator's speed up to 1 mm/s off: planned from it, or from
-rest on a crane creeping at 0.4 mm/s, they end 1.4-3 mm off (two of four profile moves in
-a 12-move soak). The lockstep plant steps at one command period, fixed at its start, so
+rest on a crane creeping at 0.4 mm/s, they end 1.3-3.2 mm off (two of four profile moves
+in a 12-move soak). The lockstep plant steps at one command period, fixed at its start, so
 every controller runs every 0.1 s: the shapers too (baselines.shaping_period, 0.01 s in
 crane.yaml; they arrive as well at 0.1 s).
 
@@ -21,7 +21,7 @@ What must hold:
 * every move arrives: the plant's metrics of the move have an ``arrival_time_s``, that is
   |p - p_d| <= metrics.position_tolerance and |v| <= metrics.velocity_tolerance from some
   time on to the end of the hold (``terminal_met`` at T asks for the swing within 1 mrad
-  too, which the shapers, not feeding the swing back, leave a little above);
+  too, which the shapers, not feeding the swing back, may leave a little above);
 * no process dies, and every node exits 0 when the graph stops;
 * nothing leaks: per node process and for this process, the resident memory (VmRSS), the
   open file descriptors and the threads, read from /proc after move ``BASELINE_MOVE`` and

@@ -185,6 +185,13 @@ def test_alpha_outside_its_range_is_rejected(tmp_path, capsys):
     assert '--alpha must be in [0, 1]' in capsys.readouterr().err
 
 
+@pytest.mark.parametrize('moves', ['10', '-5', 'many'])
+def test_a_soak_too_short_to_measure_growth_is_refused(tmp_path, capsys, moves):
+    with pytest.raises(SystemExit):               # before any graph starts
+        cli.main(['soak', '--moves', moves, '--out', str(tmp_path)])
+    assert 'must be a whole number above 10' in capsys.readouterr().err
+
+
 @pytest.mark.parametrize('controller', ['mpc', 'open_loop', 'profile'])
 def test_simulate_each_controller(tmp_path, controller):
     out = tmp_path / controller
