@@ -32,26 +32,23 @@ def side_node(context: rclpy.Context, name: str):
 
 
 def set_parameter(monitor, node_name: str, name: str, value) -> SetParametersResult:
-    """Set ``name`` of the node ``node_name`` (its namespace the monitor's) to ``value``.
+    """Set ``name`` of the crane node ``node_name`` (its namespace the monitor's) to ``value``.
 
-    The result says whether the node took it, and if not, why. A node that does not answer
-    within SERVICE_WAIT_S is a failed result saying so.
+    Through the monitor's client of the node's set_parameters service. The result says
+    whether the node took it, and if not, why. A node that does not answer within
+    SERVICE_WAIT_S is a failed result saying so.
     """
-    node, executor = side_node(monitor.context, 'crane_parameter_client')
-    try:
-        service = f'{monitor.node.get_namespace().rstrip("/")}/{node_name}/set_parameters'
-        client = node.create_client(SetParameters, service)
-        if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
-            return SetParametersResult(successful=False, reason=f'no {service} service')
-        future = client.call_async(SetParameters.Request(
-            parameters=[Parameter(name, value=value).to_parameter_msg()]))
-        executor.spin_until_future_complete(future, timeout_sec=SERVICE_WAIT_S)
-        if not future.done():
-            return SetParametersResult(successful=False, reason=f'{service} did not answer')
-        return future.result().results[0]
-    finally:
-        executor.shutdown()
-        node.destroy_node()
+    client = monitor.parameter_clients.get(node_name)
+    if client is None:
+        return SetParametersResult(successful=False, reason=f'{node_name} is no crane node')
+    service = client.service_name
+    if not client.wait_for_service(timeout_sec=SERVICE_WAIT_S):
+        return SetParametersResult(successful=False, reason=f'no {service} service')
+    response = monitor.call(client, SetParameters.Request(
+        parameters=[Parameter(name, value=value).to_parameter_msg()]), SERVICE_WAIT_S)
+    if response is None:
+        return SetParametersResult(successful=False, reason=f'{service} did not answer')
+    return response.results[0]
 
 
 def watch_ground_truth(domain_id: int, condition: Callable[[tuple], bool],

@@ -11,6 +11,7 @@ import threading
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -21,6 +22,7 @@ from crane_bringup.errors import GraphError
 from crane_core.config import CraneConfig
 from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
+from crane_ros.parameters import NODE_PARAMETERS
 
 # topic -> (publishers, subscribers) a run needs, this monitor's own included
 EXPECTED = {
@@ -93,6 +95,18 @@ class SpunNode:
         """Wait until ``done()`` (True) or ``timeout`` seconds of wall time (False)."""
         return self.wait_until(done, timeout, lambda: None)
 
+    def call(self, client, request, timeout: float):
+        """Call the service of ``client`` (one of this node's); its response, None at timeout.
+
+        The spin thread takes the response; the calling thread waits for it.
+        """
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: self._notify())
+        if not self.wait_for(future.done, timeout):
+            client.remove_pending_request(future)
+            return None
+        return future.result()
+
     def close(self) -> None:
         self.closing = True                  # the spin ends before the context does
         self.spinner.join()
@@ -129,6 +143,11 @@ class Monitor(SpunNode):
         self.node.create_subscription(DiagnosticStatus, 'move/metrics', self._on_metrics,
                                       LATCHED_QOS)
         self.goal_publisher = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
+        # made here, before the spin thread runs: a node made per call (and destroyed) in this
+        # context cost the process 110 kB each time, a leak over a soak's thousand switches
+        self.parameter_clients = {
+            name: self.node.create_client(SetParameters, f'{name}/set_parameters')
+            for name in NODE_PARAMETERS}
         self._start()
 
     def _on_state(self, data: bytes) -> None:

@@ -1,11 +1,15 @@
 """The run's monitor keeps what the current move needs, however many moves a graph runs."""
 
 from pathlib import Path
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 
+from crane_bringup.clients import set_parameter
 from crane_bringup.domain import claim_domain
 from crane_bringup.monitor import ERRORS_KEPT, IDLE_SAMPLES, Monitor
 from crane_core.config import load_config
@@ -64,3 +68,47 @@ def test_each_node_keeps_its_latest_distinct_errors(monitor):
     assert len(set(errors)) == ERRORS_KEPT
     assert monitor.last_error('crane_recorder') == 'disk full'
     assert monitor.last_error('crane_sensors') is None
+
+
+@pytest.fixture
+def controller_parameters(monitor):
+    """Run a node named crane_controller, with a controller_type, beside the monitor."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('crane_controller', context=context)
+    node.declare_parameter('controller_type', 'mpc')
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    yield node
+    stop.set()
+    spinner.join()
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def resident_kib() -> int:
+    status = Path('/proc/self/status').read_text()
+    return int(next(line for line in status.splitlines() if line.startswith('VmRSS')).split()[1])
+
+
+def test_parameters_are_set_without_a_leak(monitor, controller_parameters):
+    # A node made and destroyed per call, as the client was, cost 110 kB a call here: 11 MB
+    # over these 100 switches, and a soak switches before every move
+    assert set_parameter(monitor, 'crane_controller', 'controller_type', 'zv').successful
+    before = resident_kib()
+    for number in range(100):
+        switched = set_parameter(monitor, 'crane_controller', 'controller_type',
+                                 ('mpc', 'zv')[number % 2])
+        assert switched.successful, switched.reason
+    assert resident_kib() - before < 2000
+    assert controller_parameters.get_parameter('controller_type').value == 'zv'
+    unknown = set_parameter(monitor, 'crane_hoist', 'speed', 1.0)
+    assert not unknown.successful and 'crane_hoist is no crane node' in unknown.reason
