@@ -10,6 +10,7 @@ from sensor_msgs.msg import JointState
 
 from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.orchestrate import GraphError
+from crane_core.controller import config_for_goal
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
@@ -23,16 +24,36 @@ def test_lockstep_run_is_the_batch_run(scenario, controller, graph):
     with running:
         running.wait_connected()
         metrics, _ = running.run_move()
-    batch = compute_metrics(simulate(config, make_controller(controller, config)), config,
-                            config.mpc.alpha)
+    assert_batch_metrics(metrics, config, simulate(config, make_controller(controller, config)))
+    assert metrics['dropped_inputs'] == 0
+    assert running.unclean_exits() == {}                        # stopped by SIGINT, cleanly
+
+
+def assert_batch_metrics(metrics: dict, config, batch_run) -> None:
+    """Assert that a graph's move has the metrics of ``batch_run`` (1e-6)."""
+    batch = compute_metrics(batch_run, config, config.mpc.alpha)
     for key in METRIC_KEYS:
         if isinstance(batch[key], float):
             assert metrics[key] == pytest.approx(batch[key], abs=1e-6), key
         else:
             assert metrics[key] == batch[key], key
     assert metrics['terminal_met'] is batch['terminal_met']
-    assert metrics['dropped_inputs'] == 0
-    assert running.unclean_exits() == {}                        # stopped by SIGINT, cleanly
+
+
+def test_a_later_move_is_the_batch_run_from_where_the_last_one_ended(graph, short_move):
+    # After a move the controller holds the crane, a command every period. The next goal
+    # started at the instant the holding command had already answered, so the plant applied
+    # that one instead of the move's first: an open-loop move then missed by millimetres.
+    config, running = graph(*short_move, 'sensing.ideal=true', controller='profile')
+    with running:
+        running.wait_connected()
+        running.run_move()
+        running.config = config_for_goal(config, 0.0, config.task.T)
+        metrics, trajectory = running.run_move()
+    back = running.config
+    assert_batch_metrics(metrics, back, simulate(back, make_controller('profile', back),
+                                                 start_state=tuple(trajectory.state[0])))
+    assert metrics['arrival_time_s'] is not None
 
 
 def test_stopping_in_the_middle_of_a_move_stops_every_node_cleanly(graph, short_move, tmp_path):
@@ -67,6 +88,9 @@ def test_switching_controllers_only_while_idle(graph, short_move):
                              'open_loop').successful
         refused = set_parameter(monitor, 'crane_controller', 'controller_type', 'no_such')
         assert not refused.successful and 'must be one of' in refused.reason
+        # the lockstep plant steps every 0.1 s, the MPC's period: zv's 0.01 s would stall it
+        faster = set_parameter(monitor, 'crane_controller', 'controller_type', 'zv')
+        assert not faster.successful and 'zv runs every 0.01 s' in faster.reason
         start = running.send_goal(0.2, 3.0)
         during = set_parameter(monitor, 'crane_controller', 'controller_type', 'mpc')
         assert not during.successful and 'a move is running' in during.reason
@@ -146,8 +170,7 @@ def test_watchdogs_stop_the_crane(graph):
         estimator.send_signal(signal.SIGSTOP)                 # estimates go stale
         try:
             assert monitor.wait_for(lambda: any(
-                level == b'\x02' and 'safe stop' in text
-                for _, level, text in monitor.statuses), 10.0)
+                'safe stop' in text for text in monitor.errors_of('crane_controller')), 10.0)
         finally:
             estimator.send_signal(signal.SIGCONT)
         controller = running.processes.running['controller_node']

@@ -5,6 +5,7 @@ import pytest
 
 from crane_core.controller import (config_for_goal, Controller, InfeasibleTaskError,
                                    MAX_MOVE_DURATION, SafeStop)
+from crane_core.metrics import compute_metrics
 from crane_core.move import Move, Supervisor
 from crane_core.registry import BASELINE_NAMES, CONTROLLER_NAMES, make_controller, \
     start_controller
@@ -119,3 +120,26 @@ def test_a_goal_longer_than_a_move_may_be_is_refused(config):
     with pytest.raises(InfeasibleTaskError, match='longer than a move may be'):
         config_for_goal(config, 0.3, MAX_MOVE_DURATION + 1.0)
     assert config_for_goal(config, 0.3, MAX_MOVE_DURATION).task.T == MAX_MOVE_DURATION
+
+
+@pytest.mark.parametrize('name', CONTROLLER_NAMES)
+def test_a_move_is_the_same_wherever_it_starts(load, name):
+    # Moves back to back start where the last one ended. The profile planned its amplitude
+    # from p_d as if the move started at 0: sent from 0.4 m back to 0, it stood still.
+    move = ('task.T=5', 'metrics.residual_window=1', 'metrics.hold_window=0.5')
+    back = load('task.p_d=0.0', *move)
+    returned = simulate(back, make_controller(name, back), start_state=(0.4, 0.0, 0.0, 0.0))
+    away = load('task.p_d=-0.4', *move)
+    from_zero = simulate(away, make_controller(name, away))
+    shifted = returned.state - np.array([0.4, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(shifted, from_zero.state, rtol=0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('name', ['mpc', 'open_loop', 'profile', 'zv'])
+def test_a_move_from_a_slowly_moving_swinging_crane_arrives(load, name):
+    # A move starts where the last one left the crane: creeping at 0.4 mm/s and swinging.
+    # The open-loop profile planned rest to rest and kept the creep: 1.4 mm short.
+    config = load('task.p_d=0.2', 'task.T=3', 'metrics.residual_window=1',
+                  'metrics.hold_window=0.5')
+    run = simulate(config, make_controller(name, config), start_state=(0.0, -4e-4, 3e-3, 0.0))
+    assert compute_metrics(run, config, config.mpc.alpha)['arrival_time_s'] is not None
