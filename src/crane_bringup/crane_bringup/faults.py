@@ -313,13 +313,15 @@ def disk_full(bench: Bench) -> Outcome:
     with graph:
         graph.wait_connected()
         recorder = graph.processes.running['recorder_node'].pid
-        resource.prlimit(recorder, resource.RLIMIT_FSIZE, (200_000, 200_000))
+        written = (graph.options.bag / 'bag_0.mcap').stat().st_size
+        room = written + 4096                     # the next flushes outgrow it
+        resource.prlimit(recorder, resource.RLIMIT_FSIZE, (room, room))
         metrics, _ = graph.run_move()
         problem = graph.recording_problem() or ''
     completes(outcome, metrics)
     outcome.check('an ERROR names the bag file and the reason', problem or 'none',
                   'File too large' in problem and '.mcap' in problem)
-    outcome.lost = 'the recording past 200 kB'
+    outcome.lost = f'the recording past {room} bytes'
     return outcome
 
 
@@ -523,7 +525,8 @@ FAULTS = [
                          ('plant_node', 'realtime'))),
     Fault('recorder_killed', 'realtime', 'SIGKILL of the recorder 2 s into the move',
           recorder_killed),
-    Fault('disk_full', 'lockstep', "the recorder's files limited to 200 kB (RLIMIT_FSIZE)",
+    Fault('disk_full', 'lockstep', "the recorder's files limited to 4 kB more than it has "
+          'written at the move (RLIMIT_FSIZE)',
           disk_full),
     Fault('parameters_and_goals', 'lockstep', 'invalid parameters, an infeasible goal, a '
           'switch and a second goal during the move', parameters_and_goals),

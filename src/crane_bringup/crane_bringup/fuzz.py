@@ -162,12 +162,14 @@ def publish_generated(topic: str, publisher, monitor, count: int) -> int:
 
 
 def keep_moving(graph, moves: int) -> int:
-    """Start the next move unless one runs; return how many were started."""
+    """Start the next move unless one runs; return how many were started.
+
+    Any answer but an acceptance leaves the count: a move runs, or the answer was one of the
+    fuzzed goal/status messages still arriving (a node that died is the next check's).
+    """
     try:
         graph.send_goal(TARGETS[moves % 2], graph.config.task.T)
-    except GraphError as error:
-        if 'goal rejected' not in str(error):              # a move runs, or a fuzzed goal
-            raise
+    except GraphError:
         return moves
     return moves + 1
 

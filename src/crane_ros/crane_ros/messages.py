@@ -23,9 +23,9 @@ from crane_core.plant import physical
 
 JOINTS = ['trolley', 'swing']
 
-# Ground truth, 5 s of it kept for readers that lag (the recorder on a busy machine). Keep
-# last, not keep all: a keep-all writer blocks on a reader whose history is full, and a reader
-# that dies (a recorder killed) would then stall the plant, and with it the crane.
+# Ground truth, 50 s of it at 200 Hz kept for readers that lag (the recorder on a busy
+# machine). Keep last, not keep all: a keep-all writer blocks on a reader whose history is
+# full, and a reader that dies (a recorder killed) would then stall the plant, and the crane.
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000,
                        reliability=ReliabilityPolicy.RELIABLE)
 # REP 2003: a sensor driver publishes reliably, so that a recorder or a lockstep estimator
