@@ -562,7 +562,7 @@ def format_outcome(fault: Fault, outcome: Outcome) -> str:
 def table(results: list[tuple[Fault, Outcome]]) -> str:
     """Return the matrix as a Markdown table: fault, must, happened, lost, result."""
     def cell(text: str) -> str:
-        return text.replace('|', '/').replace('\n', ' ')
+        return text.replace('|', '\\|').replace('\n', ' ')
     lines = ['| fault | mode | what must happen | what happened | data lost | result |',
              '| --- | --- | --- | --- | --- | --- |']
     for fault, outcome in results:

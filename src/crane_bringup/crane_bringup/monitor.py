@@ -40,8 +40,8 @@ def events_executor(context: rclpy.Context):
     """Return rclpy's C++ events executor for ``context``.
 
     It costs less CPU per message than the Python executors, and the monitor takes every
-    2 kHz ground-truth sample: with a SingleThreadedExecutor here it fell so far behind the
-    plant that the plant's writes failed. It enables faulthandler on ``sys.stderr``, which
+    ground-truth sample (at 2 kHz, with a SingleThreadedExecutor, it fell so far behind the
+    plant that the plant's writes failed). It enables faulthandler on ``sys.stderr``, which
     must then be a real file: under pytest's capture or in a notebook it is not, so it gets
     the process's own stderr meanwhile.
     """

@@ -135,7 +135,7 @@ def read_joint_state(data: bytes) -> RawJointState:
     """Read a CDR-serialized JointState; ValueError if it is not one.
 
     Less CPU than building the message with rclpy's deserialize_message: the recorder and
-    the run's monitor read every ground-truth sample, 2000 a second of sim time
+    the run's monitor read every ground-truth sample, 200 a second of sim time
     (``./crane bench --recording`` prints the nodes' CPU time).
     Fields align to their size, counted from the end of the 4-byte encapsulation header.
     """

@@ -191,11 +191,6 @@ def stop_on_signals() -> threading.Event:
     return _STOP
 
 
-def stop_requested() -> bool:
-    """Say whether SIGINT or SIGTERM came: a callback that waits must give up then."""
-    return _STOP.is_set()
-
-
 def deliver_published(node: Node) -> None:
     """Wait, DELIVERY_WAIT_S at most, until every reliable reader has what the node published.
 

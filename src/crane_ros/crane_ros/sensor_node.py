@@ -36,8 +36,8 @@ class SensorNode(CraneNode):
     def _on_raw_state(self, serialized: bytes) -> None:
         """Read the stamp from the CDR bytes; deserialize only the samples the sensor takes.
 
-        The ground truth comes every t_0, the sensor samples (and, its delay being whole
-        sensor periods, delivers) every ``decimation`` of them.
+        The sensor samples (and, its delay being whole sensor periods, delivers) every
+        ``decimation`` plant samples; the ground truth comes at that rate or faster.
         """
         try:
             sample = self.clock.sample_at(stamp_ns(serialized))
