@@ -112,7 +112,7 @@ baselines:
   # half of limits.theta_max, the true state fed back as in the paper), run on this
   # configuration; `./crane tune` prints them again.
   energy_period: 0.005    # 200 Hz
-  e2_kp: 0.6003           # (33) [N/m]
+  e2_kp: 0.6034           # (33) [N/m]
   e2_kd: 1.5              # (33) [N s/m]
   e2_ke: 1.0              # (33) [1/(kg J)]
   e2_kv: 1.0              # (33) [kg], fixed: (33) is unchanged when all four gains scale
