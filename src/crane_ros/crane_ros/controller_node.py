@@ -36,6 +36,7 @@ from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_
 from crane_ros.runtime import (CraneNode, declare, load_crane_config, main_for,
                                MeasuredParameters, steady_clock)
 
+MAX_PENDING_GOALS = 16     # goals that wait for an estimate; more are refused (a flood)
 BRAKE_SETTLE_S = 2.0       # at a stop signal: the braking may take this long beyond v / a_max
 
 
@@ -130,10 +131,14 @@ class ControllerNode(CraneNode):
                 'in a graph of its own')
 
     def _on_goal(self, message: JointTrajectory) -> None:
-        if self.estimate is None or not self._can_start_at(self.estimate[0]):
+        waits = self.estimate is None or not self._can_start_at(self.estimate[0])
+        if waits and len(self.pending_goals) < MAX_PENDING_GOALS:
             self.pending_goals.append(message)
             return
         try:
+            if waits:
+                raise InfeasibleTaskError(f'{MAX_PENDING_GOALS} goals already wait for an '
+                                          'estimate to start from')
             if self._moving():
                 raise InfeasibleTaskError('a move is running')
             target, duration = goal_of(message)
