@@ -272,10 +272,11 @@ class RerunDriver(SpunNode):
 
 
 def recorded_move_end(bag: Bag, config: CraneConfig) -> float:
-    """Return the last sample of the recorded move's hold window (inf if the bag lacks it).
+    """Return the sample the recorded move's hold window ends at (inf if the bag lacks it).
 
-    Commands after it are not the move's: the recorded graph went on holding, and at the
-    stop signal its controller braked, which a re-run cannot reproduce.
+    A command from there on acts after the move: the recorded graph went on holding, and at
+    the stop signal its controller braked (at that very sample, on a busy machine), which a
+    re-run cannot reproduce.
     """
     topic = next((t.name for t in bag.topics if t.name.endswith('/goal/status')), None)
     moves = [] if topic is None else [
@@ -338,7 +339,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         # a command whose estimate needs measurements after the bag's last one (the sensor
         # stopped first) cannot be re-run: those are left out, and said so
         reproducible = {s for s in recorded_accels if s in recorded_forces
-                        and s - driver.delay_samples <= last_fed and s <= move_end}
+                        and s - driver.delay_samples <= last_fed and s < move_end}
         last = max(reproducible, default=-1)
         driver.wait_until(lambda: max(driver.accels, default=-1) >= last
                           and max(driver.forces, default=-1) >= last, GRAPH_TIMEOUT_S, check)
@@ -351,8 +352,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         domain_id=domain.domain_id,
         compared=len(compared),
         missing=sorted(reproducible - set(compared)),
-        beyond_the_bag=len({s for s in recorded_accels if s <= move_end} - reproducible),
-        after_the_move=sum(s > move_end for s in recorded_accels),
+        beyond_the_bag=len({s for s in recorded_accels if s < move_end} - reproducible),
+        after_the_move=sum(s >= move_end for s in recorded_accels),
         lost_from=lost_from,
         max_accel_difference=max((abs(driver.accels[s] - recorded_accels[s])
                                   for s in compared), default=math.inf),
