@@ -40,6 +40,7 @@ from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
 DISCOVERY_PERIOD_S = 0.1
 # every entity costs each executor wait: no QoS event handlers on the recording subscriptions
 NO_EVENT_HANDLERS = SubscriptionEventCallbacks(use_default_callbacks=False)
+FLOWING = ('state', 'measurements')
 DRAIN_QUIET_S = 0.2        # at a stop: this long without a message, and the queue is empty
 DRAIN_MAX_S = 2.0          # ... or this long at most, if the publishers carry on
 
@@ -65,6 +66,10 @@ class RecorderNode(Node):
         self.received = self.dropped = 0
         self.error = ''
         self.metrics_topic = self.resolve_topic_name('move/metrics')
+        # topics that flow before a move starts: a move's bag needs their first samples (a
+        # re-run starts from the measurement the goal was decided on), so they count as
+        # unmatched until one has come
+        self.unheard = {self.resolve_topic_name(name) for name in FLOWING} & set(self.topics)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
         self.writer: BagWriter | None = None
         self.waiting_for: list[str] = list(self.topics)
@@ -101,7 +106,8 @@ class RecorderNode(Node):
             except (BagError, ValueError) as error:
                 self.get_logger().error(f'cannot record {topic}: {error}')
                 self.topics[topic] = False          # not retried
-        waiting = [t for t, s in self.topics.items() if not s or s.get_publisher_count() == 0]
+        waiting = [t for t, s in self.topics.items()
+                   if not s or s.get_publisher_count() == 0 or t in self.unheard]
         if waiting != self.waiting_for:
             self.waiting_for = waiting
             self._report()
@@ -110,6 +116,7 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         received_ns = wall.time_ns()
         self.received += 1
+        self.unheard.discard(topic)
         if topic == self.metrics_topic:
             self._write_metrics(data)
         if self.writer is None:
