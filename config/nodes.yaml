@@ -4,7 +4,9 @@
 # /**/NAME matches the node NAME in any namespace (./crane run --namespace /crane1).
 /**/crane_plant:
   ros__parameters:
-    command_timeout: 0.5      # realtime: zero actuating force after this long without a command [s]
+    command_timeout: 0.5      # realtime: no command for this long and the drive brakes to rest [s]
+    lockstep_command_timeout: 5.0  # lockstep: the same, in wall time at a command instant [s]
+    ground_truth_period: 0.0  # state topic period [s]; 0: sensing.period (200 Hz)
 /**/crane_controller:
   ros__parameters:
     estimate_timeout: 0.3     # realtime: no estimate for this long triggers a safe stop [s]

@@ -1,12 +1,13 @@
 """``./crane run``: start the node graph as processes, run one move, stop everything.
 
-The nodes run on a private ROS_DOMAIN_ID with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and get
-their parameters the ROS way (``--ros-args --params-file``), ``config/nodes.yaml`` checked
-against the nodes' declarations first: a bad value stops the run before a node starts. This
-process watches the graph with a node of its own: it waits until every topic is connected,
-sends the goal, records the ground truth, and computes the core's metrics from it. Processes
-are stopped one at a time, each as ros2 launch stops it: SIGINT, then SIGTERM, then SIGKILL,
-each after a timeout, also on Ctrl-C or when a node dies.
+The nodes run on a ROS domain the graph holds (``domain.claim_domain``) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and get their parameters the ROS way (``--ros-args
+--params-file``), ``config/nodes.yaml`` checked against the nodes' declarations first: a bad
+value stops the run before a node starts. This process watches the graph with a node of its
+own: it waits until every topic is connected, sends the goal, takes the plant's metrics of
+the move and keeps the ground truth it received. Processes are stopped one at a time, each
+as ros2 launch stops it (SIGINT, then SIGTERM, then SIGKILL, each after a timeout), the
+controller first so that it brings the crane to rest, also on Ctrl-C or when a node dies.
 """
 
 from contextlib import contextmanager
