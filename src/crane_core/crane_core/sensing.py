@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from crane_core.config import CraneConfig, PlantParams
-from crane_core.linear_model import discretize
+from crane_core.prediction import CommandedAccelerations
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,6 @@ class StateEstimator:
 
     def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0)):
         self._t_0 = config.timing.t_0
-        self._plant = config.plant
         sensing = config.sensing
         self._accel_noise = config.estimator.accel_noise
         self._measurement_noise = np.diag([sensing.encoder_resolution**2 / 12.0,
@@ -82,46 +81,25 @@ class StateEstimator:
         self._x = np.array(start_state, dtype=float)
         self._covariance = np.eye(4) * config.estimator.initial_std**2
         self._sample = 0
-        self._commands: list[tuple[int, float]] = [(0, 0.0)]   # (from sample, accel)
-        self._models: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._commands = CommandedAccelerations(self._t_0, config.plant)
         self.dropped = 0
 
     def update_plant(self, plant: PlantParams) -> None:
         """Predict with new plant parameters (a measured rope length) from now on."""
-        self._plant = plant
-        self._models.clear()
+        self._commands.update_plant(plant)
 
     def command(self, sample: int, accel: float) -> None:
         """Record the acceleration commanded from plant sample ``sample`` on [m/s^2]."""
         if not math.isfinite(accel):
             self.dropped += 1
             return
-        while self._commands and self._commands[-1][0] >= sample:
-            self._commands.pop()
-        self._commands.append((sample, accel))
-
-    def _model(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
-        key = (samples, self._plant.l)
-        if key not in self._models:
-            self._models[key] = discretize(self._plant.l, self._plant.g, samples * self._t_0)
-        return self._models[key]
-
-    def _segments(self, start: int, end: int):
-        """Split [start, end) into (samples, accel) pieces of constant commanded acceleration."""
-        pieces = []
-        for index, (begin, accel) in enumerate(self._commands):
-            finish = self._commands[index + 1][0] if index + 1 < len(self._commands) else end
-            lo, hi = max(begin, start), min(finish, end)
-            if hi > lo:
-                pieces.append((hi - lo, accel))
-        return pieces
+        self._commands.command(sample, accel)
 
     def _predict(self, x: np.ndarray, covariance, start: int, end: int):
-        for samples, accel in self._segments(start, end):
-            g, h = self._model(samples)
+        for samples, accel in self._commands.segments(start, end):
+            g, h = self._commands.model(samples)
             x = g @ x + h * accel                                    # (14)
-            if covariance is not None:
-                covariance = g @ covariance @ g.T + self._accel_noise**2 * np.outer(h, h)
+            covariance = g @ covariance @ g.T + self._accel_noise**2 * np.outer(h, h)
         return x, covariance
 
     def measure(self, measurement: Measurement) -> None:
@@ -132,7 +110,7 @@ class StateEstimator:
         self._x, self._covariance = self._predict(self._x, self._covariance, self._sample,
                                                   measurement.sample)
         self._sample = measurement.sample
-        self._forget_commands_before(measurement.sample)
+        self._commands.forget_before(measurement.sample)
         observed = np.array([measurement.position, measurement.swing])
         if not np.all(np.isfinite(observed)):
             self.dropped += 1
@@ -143,11 +121,6 @@ class StateEstimator:
         self._x = self._x + gain @ innovation
         self._covariance = (np.eye(4) - gain @ c) @ self._covariance
 
-    def _forget_commands_before(self, sample: int) -> None:
-        while len(self._commands) > 1 and self._commands[1][0] <= sample:
-            self._commands.pop(0)
-
     def estimate(self, at: int) -> np.ndarray:
         """Return [p, v, theta, omega] predicted to plant sample ``at`` (>= the last measured)."""
-        x, _ = self._predict(self._x, None, self._sample, max(at, self._sample))
-        return x
+        return self._commands.predict(self._x, self._sample, max(at, self._sample))
