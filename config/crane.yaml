@@ -29,6 +29,10 @@ task:
 timing:
   t_c: 0.1        # control period [s]
   t_0: 0.0005     # plant sampling period [s]; t_c must be a whole multiple of it
+  # true: every command is computed one controller period ahead, from the state predicted to
+  # its instant with the command already sent, and applied by the drive at that instant, so
+  # that solve and transport time do not delay it. false: the paper's zero-delay setting.
+  prepare_ahead: true
 
 # The force disturbance d(t) of eq. (3), acting between window_start and window_end.
 # The paper's magnitudes are only in its Fig. 3, which the text does not carry. These defaults

@@ -357,6 +357,8 @@ def run_report(args: argparse.Namespace) -> int:
 def run_bench(args: argparse.Namespace) -> int:
     if args.recording:
         return run_recording_bench(args)
+    if args.realtime:
+        return run_realtime_bench(args)
     from crane_bringup import bench
     result = bench.run(lambda name: load(name, [PAPER_SENSING, *args.set]))
     print(bench.format_report(result))
@@ -381,6 +383,27 @@ def run_recording_bench(args: argparse.Namespace) -> int:
     result = recording_bench.measure(options_for, config, config_dir() / 'nodes.yaml',
                                      args.runs)
     print(recording_bench.format_report(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+        print(f'wrote {args.json}')
+    return 0
+
+
+def run_realtime_bench(args: argparse.Namespace) -> int:
+    from crane_bringup import orchestrate, realtime_bench
+    if args.load < 0:
+        raise ConfigError('--load', str(args.load), 'must be a number of processes, >= 0')
+    overrides = ['mpc.alpha=0.01', *args.set]
+    config = load('nominal', overrides)
+    out = Path(args.out)
+
+    def options_for(run: int) -> orchestrate.RunOptions:
+        return orchestrate.RunOptions(
+            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
+            overrides=overrides, controller='mpc', mode='realtime', out=out / f'run{run + 1}')
+    result = realtime_bench.measure(options_for, config, config_dir() / 'nodes.yaml',
+                                    args.runs, args.load)
+    print(realtime_bench.format_report(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
         print(f'wrote {args.json}')
@@ -474,7 +497,7 @@ def graph_destinations(args: argparse.Namespace) -> list[Destination]:
 
 
 def bench_destinations(args: argparse.Namespace) -> list[Destination]:
-    return json_and_out(args) if args.recording else json_destination(args)
+    return json_and_out(args) if args.recording or args.realtime else json_destination(args)
 
 
 def json_destination(args: argparse.Namespace) -> list[Destination]:
@@ -540,13 +563,22 @@ def parser() -> argparse.ArgumentParser:
     reproduce.add_argument('--out', default='out/reproduce', help='output directory')
     reproduce.set_defaults(handler=run_reproduce, alpha=None, destinations=out_destination)
     bench = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
-                                '--recording: what recording costs')
+                                '--recording: what recording costs; or --realtime: commands '
+                                'on time')
     add_set_option(bench)
     bench.add_argument('--json', help='also write the figures to this JSON file')
-    bench.add_argument('--recording', action='store_true',
-                       help='instead: how much recording every topic slows a lockstep run')
-    bench.add_argument('--runs', type=int, default=5, help='--recording: runs each way')
-    bench.add_argument('--out', default='out/bench', help='--recording: output directory')
+    mode = bench.add_mutually_exclusive_group()
+    mode.add_argument('--recording', action='store_true',
+                      help='instead: how much recording every topic slows a lockstep run')
+    mode.add_argument('--realtime', action='store_true',
+                      help='instead: the demo move in realtime, RUNS times: terminal errors, '
+                      'deadline misses and how late the commands reach the drive')
+    bench.add_argument('--runs', type=int, default=5,
+                       help='--recording: runs each way; --realtime: runs')
+    bench.add_argument('--load', type=int, default=0,
+                       help='--realtime: processes that keep cores busy meanwhile')
+    bench.add_argument('--out', default='out/bench',
+                       help='--recording, --realtime: output directory')
     bench.set_defaults(handler=run_bench, alpha=None, destinations=bench_destinations)
     bag = commands.add_parser('bag', help='bag tools: info, recover')
     bag_commands = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)

@@ -83,10 +83,17 @@ class Task:
 
 @dataclass(frozen=True)
 class Timing:
-    """Control period t_c and plant sampling period t_0 [s]."""
+    """Control period t_c and plant sampling period t_0 [s], and when commands are computed.
+
+    ``prepare_ahead``: each command is computed one controller period before the instant it
+    is for, from the state predicted to that instant (the preparation step of real-time MPC),
+    so that it is at the drive on time; false is the paper's zero-delay setting, where the
+    command for an instant is computed from the state at that instant.
+    """
 
     t_c: float = _check(_positive)
     t_0: float = _check(_positive)
+    prepare_ahead: bool = _check(kind=bool)
 
     @property
     def samples_per_control(self) -> int:

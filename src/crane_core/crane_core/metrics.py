@@ -114,13 +114,15 @@ class MoveMetrics:
         self.start_sample = self.end_sample = 0
 
     def start(self, start_sample: int, config: CraneConfig, alpha: float) -> bool:
-        """Take the move that starts at ``start_sample``; False if its start is not kept.
+        """Take the move that starts at ``start_sample``; False if it cannot be measured.
 
-        The start must be one of the samples kept (IDLE_HISTORY of them back) or the latest:
-        an announcement of a move from further back, or from the future, cannot be measured.
+        The start must be one of the samples kept (IDLE_HISTORY of them back), or at most
+        IDLE_HISTORY samples ahead of the latest (a move announced before its first command
+        instant, as a controller that prepares its commands does): an announcement of a move
+        from further back, or from further ahead, cannot be measured.
         """
         latest = max(self.samples, default=-1)
-        if start_sample not in self.samples or start_sample > latest:
+        if start_sample not in self.samples and not latest < start_sample <= latest + IDLE_HISTORY:
             return False
         self.config, self.alpha, self.start_sample = config, alpha, start_sample
         self.end_sample = start_sample + round(

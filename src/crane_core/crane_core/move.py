@@ -8,6 +8,13 @@ are limits of the move, the trip is the protection), or the controller fails (an
 non-finite command), the move stops. Stopping, also asked for by a driver (a stale estimate, a
 stop signal, a cancel), hands the crane to ``SafeStop``: braking to rest within a_max, then
 holding, with the reason kept in ``stop_reason``.
+
+With ``timing.prepare_ahead`` a driver asks at each instant t_j for the command of t_(j+1)
+(the first command of a move excepted: nothing before it could prepare it). The move then
+predicts the state it is given to t_(j+1) by (14) with the accelerations it has commanded
+(``CommandedAccelerations``), and the controller plans from that prediction: the command is
+ready one period before the drive applies it (the preparation/feedback split of real-time
+MPC). The supervisor always judges the state as it was given.
 """
 
 from dataclasses import dataclass
@@ -17,6 +24,7 @@ from typing import Sequence
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.controller import (COMMAND_KINDS, command_pair, Controller,
                                    InfeasibleTaskError, SafeStop)
+from crane_core.prediction import CommandedAccelerations
 
 
 @dataclass(frozen=True)
@@ -52,7 +60,12 @@ class Move:
     """One move from ``start_sample``: commands every controller period, supervised."""
 
     def __init__(self, config: CraneConfig, controller: Controller, start_sample: int = 0,
-                 supervised: bool = True):
+                 supervised: bool = True, commanded: CommandedAccelerations | None = None):
+        """Run ``controller`` from ``start_sample``.
+
+        ``commanded``: the accelerations commanded before the move (by the move before it),
+        which the prediction of its states starts from; default the crane at rest.
+        """
         t_0 = config.timing.t_0
         self.samples_per_command = round(controller.period / t_0)
         if (self.samples_per_command < 1
@@ -68,7 +81,9 @@ class Move:
         self.supervisor = Supervisor(config) if supervised else None
         self.stopping: SafeStop | None = None
         self.stop_reason: str | None = None
-        self.commanded = False           # a failure before the first command is the goal's
+        self.prepare_ahead = config.timing.prepare_ahead
+        self.commanded = commanded or CommandedAccelerations(t_0, config.plant)
+        self.started = False             # a failure before the first command is the goal's
 
     def time(self, sample: int) -> float:
         """Time since the move's start [s] of a plant sample."""
@@ -82,6 +97,19 @@ class Move:
     def update_plant(self, plant: PlantParams) -> None:
         """Hand a measured parameter step (rope length, masses) to the controller."""
         self.controller.update_plant(plant)
+        self.commanded.update_plant(plant)
+
+    def predicted(self, state: Sequence[float], observed_at: int, instant: int):
+        """Return ``state`` of plant sample ``observed_at`` predicted to ``instant`` by (14)."""
+        if instant == observed_at:
+            return state
+        return tuple(self.commanded.predict(state, observed_at, instant))
+
+    def next_instant(self, sample: int) -> int:
+        """Return the first command instant after ``sample``."""
+        offset = sample - self.start_sample
+        return self.start_sample + max(0, offset // self.samples_per_command + 1) \
+            * self.samples_per_command
 
     def stop(self, reason: str, speed: float, blind: bool = False) -> None:
         """Brake to rest within a_max and hold, from ``speed`` [m/s]; the first reason stays.
@@ -94,29 +122,37 @@ class Move:
         if blind:
             self.stopping.blind()
 
-    def command(self, sample: int, state: Sequence[float]) -> Command:
-        """Return the limited command for the period that starts at ``sample``."""
+    def command(self, instant: int, state: Sequence[float],
+                observed_at: int | None = None) -> Command:
+        """Return the limited command for the period that starts at plant sample ``instant``.
+
+        ``state`` is of plant sample ``observed_at`` (default ``instant``); the controller is
+        given it predicted to the instant.
+        """
         fault = self.supervisor.fault(state) if self.supervisor else None
         if fault is not None:
             self.stop(f'supervisor: {fault}', state[1])
+        state = self.predicted(state, instant if observed_at is None else observed_at, instant)
         value = math.nan
         if self.stopping is None:
             try:
-                value = float(self.controller.command(self.time(sample), state))
+                value = float(self.controller.command(self.time(instant), state))
             except (ArithmeticError, ValueError) as error:
-                if isinstance(error, InfeasibleTaskError) or not self.commanded:
+                if isinstance(error, InfeasibleTaskError) or not self.started:
                     raise                # the goal was not checked: there is no move to stop
                 self.stop(f'the controller failed: {error}', state[1])
             else:
                 if not math.isfinite(value):
                     self.stop(f'the controller commanded {value} at t = '
-                              f'{self.time(sample):.4g} s', state[1])
-        self.commanded = True
+                              f'{self.time(instant):.4g} s', state[1])
+        self.started = True
         kind = self.controller.command_kind
         if self.stopping is not None:
-            accel = self.stopping.command(self.time(sample), state)
+            accel = self.stopping.command(self.time(instant), state)
             accel, force = command_pair('acceleration', accel, state, self.config,
                                         self.controller.period)
         else:
             accel, force = command_pair(kind, value, state, self.config, self.controller.period)
+        self.commanded.command(instant, accel)
+        self.commanded.forget_before(instant - self.samples_per_command)
         return Command(kind, accel if kind == 'acceleration' else force, accel, force)

@@ -6,8 +6,10 @@ periods and the command is held in between. It is given the true state when
 model. An acceleration command goes through the drive model, which applies the inverse
 dynamics (10)-(12) with the nominal parameters at every plant sample, as a drive's inner
 force loop would; a force command is applied as it is. Commands come through a ``Move``,
-which limits and supervises them. With ``sensing.parameter_changes: measured`` the drive,
-the estimator and the controller are told of each parameter step when it happens.
+which limits and supervises them; with ``timing.prepare_ahead`` each one is computed at the
+instant before its own, from the state seen there predicted to its instant. With
+``sensing.parameter_changes: measured`` the drive, the estimator and the controller are told
+of each parameter step when it happens.
 
 The ROS nodes step the same objects (SimulatedCrane, SensorModel, StateEstimator and the
 Move) on the same samples, so a lockstep run of the node graph is this computation.
@@ -147,6 +149,7 @@ def _simulate(config: CraneConfig, controller: Controller, friction_compensation
     states = np.empty((samples + 1, 4))
     forces, frictions, disturbances, commands = (np.empty(samples) for _ in range(4))
     states[0] = crane.state
+    prepared = None          # prepare_ahead: the command for the next instant, made at this one
     for n in range(samples):
         measured_plant = crane.parameter_step()
         if measured_plant is not None:
@@ -158,10 +161,12 @@ def _simulate(config: CraneConfig, controller: Controller, friction_compensation
                 estimator.measure(measurement)
         if move.due(n):
             seen = crane.state if estimator is None else estimator.estimate(n)
-            command = move.command(n, seen)
+            command = prepared or move.command(n, seen)
             crane.set_command(command.kind, command.value)
             if estimator is not None:
                 estimator.command(n, command.accel)
+            if move.prepare_ahead and n + move.samples_per_command < samples:
+                prepared = move.command(n + move.samples_per_command, seen, observed_at=n)
         acted = crane.step()
         forces[n], frictions[n], disturbances[n] = acted.force, acted.friction, acted.disturbance
         commands[n] = crane.command

@@ -173,11 +173,18 @@ def test_alpha_outside_its_range_is_rejected(config):
         EnergySwingMpc(config, alpha=1.5)
 
 
-def test_measured_rope_change_reaches_the_model(load):
-    config = load('changes=[{time: 1.0, l: 1.0}]', 'mpc.alpha=1')
+@pytest.mark.parametrize('prepare_ahead', [False, True])
+def test_measured_rope_change_reaches_the_model(load, prepare_ahead):
+    config = load('changes=[{time: 1.0, l: 1.0}]', 'mpc.alpha=1',
+                  f'timing.prepare_ahead={str(prepare_ahead).lower()}')
     mpc, _, metrics = run(config)
     assert mpc.config.plant.l == 1.0 and mpc.qp.config.plant.l == 1.0
-    assert metrics['terminal_met'] and not any(r.softened for r in mpc.reports)
+    # Prepared a period ahead, the last move plans from a state predicted on the linear
+    # model: with fewer moves left than terminal conditions a mismatch may open the slacks.
+    last_hard = config.task.T - TERMINAL_CONDITIONS * config.timing.t_c
+    softened = [r.time for r in mpc.reports if r.softened]
+    assert metrics['terminal_met'] and all(t > last_hard for t in softened)
+    assert prepare_ahead or not softened
     # the hold after T uses the gain of the new rope: the payload stays at rest
     assert metrics['residual_swing_after_rad'] < 1e-3
 

@@ -12,9 +12,14 @@ A goal the controller cannot do within the limits is rejected with the reason
 (``start_controller``) and the crane stays where it is. The move itself is a
 ``crane_core.move.Move``: commands limited, the move stopped (braked to rest within a_max)
 when the crane leaves the limits or the controller fails. ``controller_type`` and ``alpha``
-may change while no move runs. In ``lockstep`` mode a command is computed for each estimate
-stamped at a command instant; in ``realtime`` mode on a timer, and no estimate received for
-``estimate_timeout`` (steady time) stops the move too. A lockstep plant steps one
+may change while no move runs. Commands are stamped with the instant they are for. With
+``timing.prepare_ahead`` the command for an instant is computed from the first estimate at or
+after the instant before it, predicted to its instant (the Move does it), so that it is at the
+drive before its instant; otherwise (the paper's zero-delay setting) from the first estimate
+at or after its own instant. In ``lockstep`` mode those are the estimates stamped at command
+instants; in ``realtime`` mode an instant whose estimate comes too late is skipped and
+counted as a deadline miss, and no estimate received for ``estimate_timeout`` (steady time)
+stops the move too: it brakes blind, on the sim clock. A lockstep plant steps one
 ``command_period`` at a time, fixed at its start, so a switch to a controller of another
 period is rejected with the reason. At SIGINT or SIGTERM the node brings the crane to rest
 before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
@@ -30,6 +35,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Command, Move
+from crane_core.prediction import CommandedAccelerations
 from crane_core.registry import CONTROLLER_NAMES, make_controller, start_controller
 from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_of, JOINTS,
                                 LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS, SampleClock)
@@ -56,11 +62,13 @@ class ControllerNode(CraneNode):
         self.clock = SampleClock(self.config.timing.t_0)
         self.move: Move | None = None
         self.parameters = MeasuredParameters(self.config)
-        self.next_command = 0           # sample of the next command instant
+        self.next_instant = 0           # plant sample of the next command to compute
+        self.handled_estimate = -1      # sample of the latest estimate a command came from
+        self.commanded = CommandedAccelerations(self.config.timing.t_0, self.config.plant)
+        self.published: dict[int, tuple] = {}       # the latest commands sent, by instant
         self.estimate: tuple[int, tuple, float] | None = None   # (sample, state, wall s)
         self.stale_ticks = 0            # realtime: ticks in a row with no recent estimate
         self.pending_goals: list[JointTrajectory] = []      # decided on the next estimate
-        self.last_command: tuple | None = None      # (sample, accel, force messages)
         self.reported_stop: str | None = None
         self.dropped_inputs = 0
         self.rejected_goals = 0
@@ -79,8 +87,7 @@ class ControllerNode(CraneNode):
                                  NEWEST_QOS if self.mode == 'realtime' else RELIABLE_QOS)
         self.create_subscription(JointTrajectory, 'goal', self._on_goal, LATCHED_QOS)
         if self.mode == 'realtime':
-            self.create_timer(self.config.timing.t_c, self._on_timer)
-            # on the steady clock: a dead plant freezes sim time, and so the command timer
+            # on the steady clock: a dead plant freezes sim time
             self.create_timer(self.config.timing.t_c, self._watch_estimates,
                               clock=steady_clock())
         self.create_timer(1.0, self._report_health, clock=steady_clock())
@@ -93,7 +100,7 @@ class ControllerNode(CraneNode):
             return False
         if move.stopping is not None:
             return not move.stopping.at_rest
-        return self.next_command < move.end_sample
+        return self.next_instant < move.end_sample
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
@@ -143,7 +150,7 @@ class ControllerNode(CraneNode):
                 raise InfeasibleTaskError('a move is running')
             target, duration = goal_of(message)
             config = config_for_goal(self.config, target, duration)
-            sample, state, _ = self.estimate
+            sample, state, received = self.estimate
             controller = start_controller(self.controller_type, config, self.alpha, state)
         except (InfeasibleTaskError, ValueError, IndexError) as error:
             self.status_publisher.publish(DiagnosticStatus(
@@ -152,36 +159,62 @@ class ControllerNode(CraneNode):
             self.get_logger().error(f'goal rejected: {error}')
             self.rejected_goals += 1
             return
-        if self.mode == 'realtime':       # the move starts when its plan is ready (the sim
-            # clock may not have reached this node yet, nor passed the estimate's stamp)
-            sample = max(sample, self.clock.sample(self.get_clock().now().to_msg()))
-        self.move = Move(config, controller, sample)
+        start = sample                  # lockstep: the plant waits there (_can_start_at)
+        if self.mode == 'realtime':
+            # the move starts once its plan is ready, a period ahead, so that its first command
+            # is at the drive on time too (the sim clock may not have passed the estimate yet)
+            lead = round(controller.period / config.timing.t_0)
+            start = max(sample, self._now()) + (lead if config.timing.prepare_ahead else 0)
+        self.move = Move(config, controller, start, commanded=self.commanded)
         self.parameters = MeasuredParameters(self.config)
-        self.next_command = sample
+        self.next_instant = start
         self.reported_stop = None
         self.status_publisher.publish(accepted_status(
             self.get_name(), f'goal accepted: p_d = {config.task.p_d} m in T = '
             f'{config.task.T} s by {self.controller_type}',
-            AcceptedMove(sample, config.task.p_d, config.task.T, self.alpha)))
+            AcceptedMove(start, config.task.p_d, config.task.T, self.alpha)))
         if self.mode == 'lockstep':
-            self._command(sample, state, wall.perf_counter())
+            self._catch_up(sample, state, received)
+        else:
+            self._command(start, state, start, received)
+            self.handled_estimate = sample
+
+    def _catch_up(self, sample: int, state, received: float) -> None:
+        """Lockstep: command the instant ``sample`` the plant waits at, and prepare the next.
+
+        The move's first instant, or one left unsent for a goal that was then rejected: its
+        command comes from the state at the instant itself, and, prepared ahead, the next
+        one from the same state predicted.
+        """
+        self._command(sample, state, sample, received)
+        if self.move.prepare_ahead:
+            self._command(self.next_instant, state, sample, received)
+        self.handled_estimate = sample
+
+    def samples_per_instant(self) -> int:
+        """Plant samples between two command instants of the lockstep plant."""
+        return round(self.command_period / self.config.timing.t_0)
+
+    def _now(self) -> int:
+        return self.clock.sample(self.get_clock().now().to_msg())
 
     def _can_start_at(self, sample: int) -> bool:
-        """Say whether a move can start at ``sample``: in lockstep, an instant the plant waits at.
+        """Say whether a move can be decided on the estimate of ``sample``.
 
-        The lockstep plant waits at every multiple of its command period until it has the
-        command stamped with it. After a move the last controller holds the crane, a command
-        an instant: a goal that comes once the instant of the latest estimate was answered
-        starts at the next one. Started at the answered instant, its first command came too
-        late for the plant, which had applied the holding one instead (an open-loop profile
-        then missed its target by 6 mm); started between instants (ideal sensing estimates
-        every sensor period), the plant waited for a command that never came.
+        In lockstep it must be an instant the plant waits at: every multiple of its command
+        period, until it has the command stamped with it. After a move the last controller
+        holds the crane, a command an instant. A goal that comes once the instant of the
+        latest estimate was answered (prepared ahead, always: its command was sent an instant
+        before) waits for the next instant left unanswered (``_on_estimate`` leaves it so, for
+        the goal), so that a later move starts as a first one does. Started at the answered
+        instant, its first command came too late for the plant, which had applied the
+        holding one instead (an open-loop profile then missed its target by 6 mm); started
+        between instants (ideal sensing estimates every sensor period), the plant waited for
+        a command that never came.
         """
         if self.mode != 'lockstep':
             return True
-        answered = self.last_command is not None and self.last_command[0] == sample
-        return sample % round(self.command_period / self.config.timing.t_0) == 0 \
-            and not answered
+        return sample % self.samples_per_instant() == 0 and sample not in self.published
 
     # -- commands --------------------------------------------------------------------------
     def _on_estimate(self, message: JointState) -> None:
@@ -196,21 +229,53 @@ class ControllerNode(CraneNode):
             goals, self.pending_goals = self.pending_goals, []
             for goal in goals:              # the first one accepted makes the others wait
                 self._on_goal(goal)
+            if self.move is None or sample in self.published:
+                return
+        if self.move is None:
             return
-        if self.mode == 'lockstep' and self.move is not None:
-            if sample == self.next_command:
-                self._command(sample, state, received)
-            elif self.last_command is not None and sample == self.last_command[0]:
-                # the plant still waits at the last command instant, so that command was
-                # lost (sent before the plant's subscription matched): say it again
-                self.accel_publisher.publish(self.last_command[1])
-                self.force_publisher.publish(self.last_command[2])
+        if self.pending_goals and self.mode == 'lockstep':
+            return                      # leave the next instant unanswered: the goal starts there
+        if self.mode == 'lockstep' and sample == self.next_instant:
+            self._catch_up(sample, state, received)          # a goal was rejected there
+            return
+        instant = self._instant_due(sample)
+        if instant is not None:
+            self._command(instant, state, sample, received)
+            self.handled_estimate = sample
+        elif self.mode == 'lockstep' and sample == self.handled_estimate:
+            # the plant still waits at this sample, so a command it needs was lost (sent
+            # before the plant's subscription matched): say the ones from there again
+            for instant in sorted(self.published):
+                if instant >= sample:
+                    self.accel_publisher.publish(self.published[instant][0])
+                    self.force_publisher.publish(self.published[instant][1])
+
+    def _lead(self) -> int:
+        """Plant samples by which a command is computed before its instant."""
+        return self.move.samples_per_command if self.move.prepare_ahead else 0
+
+    def _instant_due(self, sample: int) -> int | None:
+        """Return the instant whose command the estimate of ``sample`` is for, or None.
+
+        It is the next instant, or, when the estimate came too late for it (realtime), the
+        first one still ahead by the lead; the instants passed over are deadline misses.
+        """
+        lead = self._lead()
+        if sample < self.next_instant - lead or sample <= self.handled_estimate:
+            return None
+        if self.mode == 'lockstep':
+            return self.next_instant if sample == self.next_instant - lead else None
+        latest = self.move.next_instant(sample) - self.move.samples_per_command  # <= sample
+        instant = max(self.next_instant, latest + lead)
+        self.deadline_misses += (instant - self.next_instant) // self.move.samples_per_command
+        return instant
 
     def _watch_estimates(self) -> None:
         """Realtime: no estimate for estimate_timeout stops the move (braking, blind).
 
         A tick that fell due during a long callback (planning a move) can be served before
-        the estimates that queued meanwhile: silent at two ticks in a row.
+        the estimates that queued meanwhile: silent at two ticks in a row. While silent,
+        the braking commands come from here, at the instants of the sim clock.
         """
         if self.move is None or self.estimate is None:
             return
@@ -223,32 +288,32 @@ class ControllerNode(CraneNode):
             self._publish_health(self.clock.stamp(sample), DiagnosticStatus.ERROR,
                                  f'safe stop: {self.move.stop_reason}',
                                  {'controller_type': self.controller_type})
+        if self.stale_ticks >= 2:
+            now = self._now()
+            if now >= self.next_instant - self._lead():
+                instant = max(self.next_instant, self.move.next_instant(now)
+                              - self.move.samples_per_command + self._lead())
+                self._command(instant, state, instant, wall.perf_counter())
 
-    def _on_timer(self) -> None:
-        if self.move is None or self.estimate is None:
-            return
-        now = self.clock.sample(self.get_clock().now().to_msg())
-        _, state, received = self.estimate
-        started = wall.perf_counter()
-        self._command(now, state, received)
-        took = wall.perf_counter() - started
-        if took > self.config.timing.t_c:
-            self.deadline_misses += 1
-            self.get_logger().warn(f'deadline missed: the command at sample {now} took '
-                                   f'{1e3 * took:.1f} ms')
-
-    def _command(self, sample: int, state, received: float) -> None:
-        plant = self.parameters.step_at(sample)          # sim time, as the plant has it
+    def _command(self, instant: int, state, observed_at: int, received: float) -> None:
+        """Send the limited command for ``instant``, from the state of sample ``observed_at``."""
+        plant = self.parameters.step_at(observed_at)        # sim time, as the plant has it
         if plant is not None:
             self.move.update_plant(plant)
-        command = self.move.command(sample, state)
+        command = self.move.command(instant, state, observed_at)
         if self.move.stop_reason != self.reported_stop:
             self.reported_stop = self.move.stop_reason
             self.get_logger().error(f'move stopped, braking to rest: {self.reported_stop}')
-        stamp = self.clock.stamp(sample)
-        self.last_command = (sample, *self._publish_command(stamp, command))
+        stamp = self.clock.stamp(instant)
+        self.published[instant] = self._publish_command(stamp, command)
+        for old in sorted(self.published)[:-2]:
+            del self.published[old]
         self.latency_ms = 1e3 * (wall.perf_counter() - received)
-        self.next_command = sample + self.move.samples_per_command
+        if self.mode == 'realtime' and self._now() > instant:
+            self.deadline_misses += 1
+            self.get_logger().warn(f'deadline missed: the command for sample {instant} was '
+                                   f'sent at sample {self._now()}', throttle_duration_sec=5.0)
+        self.next_instant = instant + self.move.samples_per_command
         self._publish_plan(stamp)
         self._publish_step_health(stamp)
 
@@ -268,7 +333,8 @@ class ControllerNode(CraneNode):
 
         Without it the drive holds the last command until its own command timeout. The
         move is stopped and the node spins until the braking has the trolley at rest; in
-        realtime a last zero command then keeps the drive from holding the braking one.
+        realtime a last zero command, for the instant the braking ends at, then keeps the
+        drive from holding the braking one.
         """
         if self.move is None or self.estimate is None:
             return
@@ -277,9 +343,10 @@ class ControllerNode(CraneNode):
         deadline = wall.monotonic() + abs(speed) / self.config.limits.a_max + BRAKE_SETTLE_S
         while not self.move.stopping.at_rest and wall.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        if self.mode == 'realtime':
-            now = self.get_clock().now().to_msg()
-            self._publish_command(now, Command('acceleration', 0.0, 0.0, 0.0))
+        if self.mode == 'realtime' and self.published:
+            # for the instant at which the last braking command has the trolley at rest
+            rest = max(self.published) + self.move.samples_per_command
+            self._publish_command(self.clock.stamp(rest), Command('acceleration', 0.0, 0.0, 0.0))
         if not self.move.stopping.at_rest:
             self.get_logger().error('exiting before the braking brought the crane to rest')
 

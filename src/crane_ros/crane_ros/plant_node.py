@@ -10,10 +10,13 @@ a reader keeping up. The move is the one the controller announces on ``goal/stat
 ``cmd/accel`` (geometry_msgs/AccelStamped, accel.linear.x [m/s^2], through the drive) or
 ``cmd/force`` (geometry_msgs/WrenchStamped, force.x [N]), chosen by ``command_input``.
 
+The drive applies each command at the instant it is stamped with (one that comes early waits
+in ``StampedCommands``; one that comes late acts at once) and holds it until the next.
 ``mode: lockstep``: time stands at each command instant until the command stamped with it
-arrives, then the plant advances one command period: runs are deterministic and faster
-than real time. ``mode: realtime``: the plant keeps pace with a steady wall clock and holds
-the latest command. Either way the drive watches its commands as a real one does: none for
+has arrived, then the plant advances one command period: runs are deterministic and faster
+than real time. ``mode: realtime``: the plant keeps pace with a steady wall clock, and each
+move's metrics carry how late its commands came (``command_lateness_ms``, ``late_commands``,
+``CommandLateness``). Either way the drive watches its commands as a real one does: none for
 ``command_timeout`` of sim time (realtime), or none at a command instant for
 ``lockstep_command_timeout`` of wall time (lockstep: a dead controller), and it brakes the
 trolley to rest within a_max and holds it (``SimulatedCrane.quick_stop``).
@@ -36,6 +39,7 @@ from crane_core.config import ConfigError
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.metrics import MoveMetrics
 from crane_core.simulation import SimulatedCrane
+from crane_core.stamped_commands import CommandLateness, StampedCommands
 from crane_ros.messages import (accepted_move, joint_state, LATCHED_QOS,
                                 metrics_status, RELIABLE_QOS, SampleClock, STATE_QOS)
 from crane_ros.runtime import (CraneNode, declare, Health, load_crane_config, main_for,
@@ -74,6 +78,8 @@ class PlantNode(CraneNode):
         self.health = Health(self, {'dropped_inputs': 0, 'command_timeouts': 0,
                                     'dropped_states': 0})
         self.last_command_sample: int | None = None
+        self.commands = StampedCommands()
+        self.lateness = CommandLateness()
         self.waiting_since = wall.monotonic()       # lockstep: at this command instant
         self.state_publisher = self.create_publisher(JointState, 'state', STATE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'actuating_force',
@@ -129,17 +135,21 @@ class PlantNode(CraneNode):
             self.get_logger().warn(f'dropped a command beyond the limits: {value!r}',
                                    throttle_duration_sec=5.0)
             return
-        sample = self.clock.sample(message.header.stamp)
+        instant = self.clock.sample(message.header.stamp)
         if self.mode == 'lockstep':
-            if sample != self.crane.sample:
-                return                      # not the command this instant waits for
-            self.crane.set_command(self.command_input, value)
-            self.last_command_sample = sample
-            self._advance(self.samples_per_command)
-            self.waiting_since = wall.monotonic()
+            if instant < self.crane.sample:
+                return                      # an instant already passed: a repeat
+            self.commands.add(instant, value)
+            while self.commands.waiting_at(self.crane.sample):     # the instant waited at
+                self.last_command_sample = self.crane.sample
+                self._advance(self.samples_per_command)
+                self.waiting_since = wall.monotonic()
         else:
-            self.crane.set_command(self.command_input, value)
+            self.lateness.add(instant, 1e3 * (wall.monotonic() - self.started)
+                              - 1e3 * instant * self.config.timing.t_0)
+            self.commands.add(instant, value)
             self.last_command_sample = self.crane.sample
+            self._apply_due()               # a late command acts at once
 
     def _heartbeat(self) -> None:
         """Lockstep: say the waiting sample again, and brake if its command never comes."""
@@ -170,6 +180,7 @@ class PlantNode(CraneNode):
             deadline = self.last_command_sample + round(self.command_timeout
                                                         / self.config.timing.t_0)
         for _ in range(samples):
+            self._apply_due()
             if realtime and not self.crane.braking and self.crane.sample > deadline:
                 self._command_timeout(f'no command for {self.command_timeout} s')
             self.crane.parameter_step()
@@ -177,9 +188,16 @@ class PlantNode(CraneNode):
             self.last_force, self.last_disturbance = acted.force, acted.disturbance
             metrics = self.metrics.add(self.crane.sample, self.crane.state, acted.force)
             if metrics is not None:
-                self.metrics_publisher.publish(metrics_status(self.metrics.start_sample,
-                                                              metrics))
+                start = self.metrics.start_sample
+                if self.mode == 'realtime':
+                    metrics.update(self.lateness.summary(start, self.crane.sample))
+                self.metrics_publisher.publish(metrics_status(start, metrics))
             self._publish_sample()
+
+    def _apply_due(self) -> None:
+        value = self.commands.due(self.crane.sample)
+        if value is not None:
+            self.crane.set_command(self.command_input, value)
 
     def _publish_sample(self) -> None:
         sample, (p, v, theta, omega) = self.crane.sample, self.crane.state
