@@ -88,11 +88,12 @@ estimator:
 # The MPC of Sec. 4 (and the open-loop plan, which is the same problem solved once).
 mpc:
   alpha: 0.01                # J = alpha E + (1 - alpha) max |theta|, eq. (27)
-  # Penalty on changes of the acceleration between moves, added to J [per (m/s^2)^2]. The
+  # Penalty on changes of the acceleration between moves, sum (a(i) - a(i-1))^2, relative to
+  # the scale of J at the move's alpha (crane_core/mpc_qp.py, smoothing_weight) [-]. The
   # optimum of (27) alone chatters between moves that cost the same; this makes the commands
-  # ones a drive can follow. At 0.01 it changes J by well under 1 % (./crane reproduce
-  # reports J with it; ./crane simulate --set mpc.accel_change_weight=0 shows J without it).
-  accel_change_weight: 0.01
+  # ones a drive can follow. ./crane reproduce prints J and the move changes with and without
+  # it at alpha = 0, 0.01 and 1.
+  smoothing_weight: 3.0e-4
   # Exact (l1) penalties that replace the hard constraints only when the remaining moves
   # cannot meet them: per m, m/s or rad of terminal miss, and of speed or swing overrun.
   terminal_penalty: 100.0

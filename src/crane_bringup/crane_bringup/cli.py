@@ -147,8 +147,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
               f'{record["run_max_swing_rad"]:.4f} rad  '
               f'arrival = {reproduce.shown_time(record["arrival_time_s"])} s')
     reproduce.write_results(out / 'baselines.json', baseline_records)
+    smoothing = reproduce.smoothing_runs(paper_case)
     reproduce.write_tables(out / 'tables.md', records,
-                           reproduce.move_penalty_effect(paper_case), baseline_records,
+                           reproduce.smoothing_section(smoothing), baseline_records,
                            reproduce.sensor_noise_effect(paper_case,
                                                          lambda name: load(name, args.set)))
     end = load(None, args.set).task.T + 1.0
@@ -164,8 +165,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     figures.plot_runs(out / 'figures' / 'controllers_nominal.png',
                       'nominal: the MPC (alpha = 0.01) and the baselines', nominal_runs,
                       load(None, args.set).task.T + reproduce.BASELINE_HOLD)
-    failed = [text for text, ok in [*reproduce.target_checks(records),
-                                    *reproduce.baseline_checks(baseline_records)] if not ok]
+    checks = [*reproduce.target_checks(records), *reproduce.baseline_checks(baseline_records),
+              *reproduce.smoothing_checks(smoothing)]
+    failed = [text for text, ok in checks if not ok]
     pictures = len(list((out / 'figures').glob('*.png')))
     print(f'wrote {out / "results.json"}, {out / "baselines.json"}, {out / "tables.md"} and '
           f'{pictures} figures in '

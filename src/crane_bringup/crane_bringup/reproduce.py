@@ -83,21 +83,72 @@ def run_case(case: Case, load: Callable[[str], CraneConfig]) -> tuple[dict, Traj
     return record, trajectory
 
 
-def move_penalty_effect(load: Callable[[str], CraneConfig], alpha: float = 0.01) -> str:
-    """Markdown: the nominal MPC with and without the acceleration-change penalty."""
-    lines = ['| accel_change_weight | J | E [J] | max swing [rad] | sum of move changes '
-             '[m/s^2] | largest move change [m/s^2] |', '| --- | --- | --- | --- | --- | --- |']
-    configured = load('nominal').mpc.accel_change_weight
-    for weight in (0.0, configured):
-        config = load('nominal')
-        config = replace(config, mpc=replace(config.mpc, accel_change_weight=weight))
-        controller = make_controller('mpc', config, alpha)
-        metrics = compute_metrics(simulate(config, controller), config, alpha)
-        changes = np.abs(np.diff([0.0, *[r.command for r in controller.reports]]))
-        lines.append(f'| {weight:g} | {metrics["objective"]:.5f} | {metrics["energy_J"]:.4f} '
-                     f'| {metrics["max_swing_rad"]:.5f} | {changes.sum():.3f} '
-                     f'| {changes.max():.3f} |')
+# Issue 11: the smoothing costs at most this fraction of J at each alpha; the nominal
+# alpha = 0 max swing with it stays within SMOOTH_SWING_LIMIT [rad].
+SMOOTHING_COST_LIMIT = 0.01
+SMOOTH_SWING_LIMIT = 0.0057
+
+
+def smoothing_runs(load: Callable[[str], CraneConfig]) -> list[dict]:
+    """Run the nominal MPC at each alpha with the smoothing penalty off and as configured.
+
+    Each record: alpha, then per setting ('off', 'on') J, E, max swing and the sum and the
+    largest of |a(i) - a(i-1)| over the K moves (a(0) = 0).
+    """
+    records = []
+    for alpha in ALPHAS:
+        record = {'alpha': alpha}
+        for setting in ('off', 'on'):
+            config = load('nominal')
+            if setting == 'off':
+                config = replace(config, mpc=replace(config.mpc, smoothing_weight=0.0))
+            controller = make_controller('mpc', config, alpha)
+            metrics = compute_metrics(simulate(config, controller), config, alpha)
+            moves = [r.command for r in controller.reports[:config.control_moves]]
+            changes = np.abs(np.diff([0.0, *moves]))
+            record[setting] = {'objective': metrics['objective'], 'energy_J': metrics['energy_J'],
+                               'max_swing_rad': metrics['max_swing_rad'],
+                               'change_sum': float(changes.sum()),
+                               'change_max': float(changes.max())}
+        records.append(record)
+    return records
+
+
+def smoothing_cost(record: dict) -> float:
+    return relative(record['on']['objective'], record['off']['objective'])
+
+
+def smoothing_table(records: list[dict]) -> str:
+    """Markdown: J and the move changes without and with the smoothing penalty, per alpha."""
+    lines = ['| alpha | J without | J with | cost | max swing without / with [rad] '
+             '| sum of move changes without / with [m/s^2] | largest move change without / '
+             'with [m/s^2] |', '| --- | --- | --- | --- | --- | --- | --- |']
+    for r in records:
+        off, on = r['off'], r['on']
+        lines.append(f'| {r["alpha"]:g} | {off["objective"]:.6f} | {on["objective"]:.6f} '
+                     f'| {100.0 * smoothing_cost(r):+.2f} % '
+                     f'| {off["max_swing_rad"]:.5f} / {on["max_swing_rad"]:.5f} '
+                     f'| {off["change_sum"]:.3f} / {on["change_sum"]:.3f} '
+                     f'| {off["change_max"]:.3f} / {on["change_max"]:.3f} |')
     return '\n'.join(lines)
+
+
+def smoothing_checks(records: list[dict]) -> list[tuple[str, bool]]:
+    """List the smoothing targets: cost within SMOOTHING_COST_LIMIT, the alpha = 0 swing."""
+    checks = [(f'nominal, alpha = {r["alpha"]:g}: the smoothing costs '
+               f'{100.0 * smoothing_cost(r):+.2f} % of J <= {100.0 * SMOOTHING_COST_LIMIT:g} %',
+               smoothing_cost(r) <= SMOOTHING_COST_LIMIT) for r in records]
+    swing = next(r for r in records if r['alpha'] == 0.0)['on']['max_swing_rad']
+    checks.append((f'nominal, alpha = 0, smoothed: max swing {swing:.5f} rad <= '
+                   f'{SMOOTH_SWING_LIMIT} rad', swing <= SMOOTH_SWING_LIMIT))
+    return checks
+
+
+def smoothing_section(records: list[dict]) -> str:
+    """Markdown: the smoothing table and its targets."""
+    return '\n'.join([smoothing_table(records), '',
+                      *(f'- [{"x" if ok else " "}] {text}'
+                        for text, ok in smoothing_checks(records))])
 
 
 def relative(ours: float, theirs: float) -> float:
@@ -332,7 +383,7 @@ def sensor_noise_effect(load_ideal: Callable[[str], CraneConfig],
     return '\n'.join(lines)
 
 
-def write_tables(path: Path, records: list[dict], penalty_table: str,
+def write_tables(path: Path, records: list[dict], smoothing: str,
                  baseline_records: list[dict], noise_table: str) -> None:
     checks = target_checks(records)
     text = [
@@ -359,12 +410,13 @@ def write_tables(path: Path, records: list[dict], penalty_table: str,
         '',
         outcome_table(records),
         '',
-        '## The acceleration-change penalty',
+        '## The smoothing penalty',
         '',
-        'Nominal move, alpha = 0.01, MPC in closed loop, with the penalty off and at its '
-        'configured weight (`mpc.accel_change_weight`).',
+        'Nominal move, MPC in closed loop, with the penalty on acceleration changes off and '
+        'at its configured weight (`mpc.smoothing_weight`, relative to the scale of J at each '
+        'alpha). Cost is (J with - J without) / J without; move changes are over the K moves.',
         '',
-        penalty_table,
+        smoothing,
         '',
         '## Sensor noise',
         '',

@@ -171,7 +171,7 @@ class MpcConfig:
     """Weights and solver settings of the MPC (Sec. 4) and of the open-loop plan."""
 
     alpha: float = _check(lambda v: None if 0.0 <= v <= 1.0 else 'must be in [0, 1]')
-    accel_change_weight: float = _check(_non_negative)
+    smoothing_weight: float = _check(_non_negative)
     terminal_penalty: float = _check(_positive)
     constraint_penalty: float = _check(_positive)
     tolerance: float = _check(_positive)

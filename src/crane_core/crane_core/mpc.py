@@ -16,8 +16,11 @@ How the paper's problem is posed (it leaves this open):
   rounds until the plan settles at the start of a move, one round per period after that, a
   real-time iteration). ``./crane reproduce`` reports the planned against the spent energy.
 * Max swing (26) through an epigraph variable; J = alpha E + (1 - alpha) max |theta| (27).
-* A penalty on changes of acceleration (``mpc.accel_change_weight``) keeps the commands ones
-  a drive can follow.
+* A penalty on changes of acceleration keeps the commands ones a drive can follow: the
+  optimum of (27) alone chatters between moves that cost the same. Its weight is
+  ``mpc.smoothing_weight`` of J's own scale at the move's alpha (``mpc_qp.smoothing_weight``),
+  so that it stays small beside J at alpha = 0 as at alpha = 1; ``./crane reproduce`` prints
+  what it costs.
 * Constraints (29) are hard while they can be met. When a hard solve fails (few moves left,
   a disturbance, model error), slacks open with penalties (``mpc_qp`` says which): a command
   always exists, and a period whose slacks opened is reported as softened.
@@ -147,7 +150,7 @@ class EnergySwingMpc(Controller):
         # (29) 0 <= v <= v_max for the paper's forward move; mirrored for a move backwards
         speed_range = {1.0: (0.0, limits.v_max), -1.0: (-limits.v_max, 0.0),
                        0.0: (-limits.v_max, limits.v_max)}[self._direction]
-        self.qp = ShrinkingHorizonQp(cfg, self.alpha, speed_range)
+        self.qp = ShrinkingHorizonQp(cfg, self.alpha, speed_range, distance)
         if self.record_qps:
             self.qp.qp_log = []
         reference = np.full(self.moves + 1, distance / cfg.task.T)   # the mean speed

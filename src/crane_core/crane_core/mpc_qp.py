@@ -144,16 +144,45 @@ def mechanical_energy_form(config: CraneConfig) -> np.ndarray:
     return q
 
 
+def objective_scale(config: CraneConfig, alpha: float, distance: float) -> float:
+    """Return the scale of J (27) for a rest-to-rest move over ``distance`` in T.
+
+    alpha E_0 + (1 - alpha) theta_0 from the move that accelerates at a_0 = 4 |d| / T^2 over
+    half of T and brakes over the other half: theta_0 = a_0 / g is the swing it holds, E_0 =
+    |d| F_r(v_0) + (M + m) v_0^2 / 2 the work against friction (4) at the mean speed
+    v_0 = |d| / T (Coulomb term at its sign limit) and the kinetic energy at it.
+    """
+    p, f, duration = config.plant, config.friction, config.task.T
+    speed, accel = abs(distance) / duration, 4.0 * abs(distance) / duration**2
+    energy = (abs(distance) * (f.f_r0 + f.k_p * speed + f.k_r * speed**2)
+              + 0.5 * (p.M + p.m) * speed**2)
+    return alpha * energy + (1.0 - alpha) * accel / p.g
+
+
+def smoothing_weight(config: CraneConfig, alpha: float, distance: float) -> float:
+    """Return the weight of sum (a(i) - a(i-1))^2 in the QP [per (m/s^2)^2].
+
+    ``mpc.smoothing_weight`` of J's scale (``objective_scale``), the changes counted in units
+    of a_0 = 4 |d| / T^2: it scales with J, at every alpha and for any crane or task.
+    """
+    accel = 4.0 * abs(distance) / config.task.T**2
+    if accel == 0.0:
+        return 0.0
+    return config.mpc.smoothing_weight * objective_scale(config, alpha, distance) / accel**2
+
+
 class ShrinkingHorizonQp:
     """The fixed-structure QP of one move and the OSQP workspace that solves it."""
 
-    def __init__(self, config: CraneConfig, alpha: float, speed_range: tuple[float, float]):
+    def __init__(self, config: CraneConfig, alpha: float, speed_range: tuple[float, float],
+                 distance: float):
         self.config = config
         self.moves = moves = config.control_moves
         self.layout = lay = _Layout(moves)
         self.qp_log: list[RecordedQp] | None = None
         self._speed_range = speed_range
         self._alpha = alpha
+        self._distance = distance
         tol = config.metrics
         state_units = np.array([tol.position_tolerance, tol.velocity_tolerance,
                                 tol.swing_tolerance,
@@ -286,7 +315,7 @@ class ShrinkingHorizonQp:
         p_full[lay.x[:, 1], lay.x[:, 1]] = 1.0        # keeps the pattern; values per period
         terminal = lay.x[moves]
         p_full[np.ix_(terminal, terminal)] += self._alpha * mechanical_energy_form(cfg)
-        weight = cfg.mpc.accel_change_weight
+        weight = smoothing_weight(cfg, self._alpha, self._distance)
         for i in range(moves):   # sum (a(i) - a(i-1))^2 with a(0) = 0, the crane at rest
             p_full[lay.a[i], lay.a[i]] += 2.0 * weight * (2.0 if i < moves - 1 else 1.0)
             if i > 0:
