@@ -167,6 +167,12 @@ def run_reproduce(args: argparse.Namespace) -> int:
                       load(None, args.set).task.T + reproduce.BASELINE_HOLD)
     checks = [*reproduce.target_checks(records), *reproduce.baseline_checks(baseline_records),
               *reproduce.smoothing_checks(smoothing)]
+    if args.optimum:
+        optimum = reproduce.optimum_runs(
+            lambda overrides: load('nominal', [PAPER_SENSING, *args.set, *overrides]))
+        reproduce.write_optimum(out / 'optimum.md', optimum)
+        print(reproduce.optimum_table(optimum))
+        checks += reproduce.optimum_checks(optimum)
     failed = [text for text, ok in checks if not ok]
     pictures = len(list((out / 'figures').glob('*.png')))
     print(f'wrote {out / "results.json"}, {out / "baselines.json"}, {out / "tables.md"} and '
@@ -540,6 +546,9 @@ def parser() -> argparse.ArgumentParser:
     reproduce = commands.add_parser('reproduce', help='Sec. 5 of the paper, ours beside theirs')
     add_set_option(reproduce)
     reproduce.add_argument('--out', default='out/reproduce', help='output directory')
+    reproduce.add_argument('--optimum', action='store_true',
+                           help='also compare the MPC with the nonlinear optimum of the task on '
+                                'three set-ups (optimum.md; adds about 3 min)')
     reproduce.set_defaults(handler=run_reproduce, alpha=None, destinations=out_destination)
     bench = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
                                 '--recording: what recording costs')

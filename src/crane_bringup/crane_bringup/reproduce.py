@@ -4,12 +4,14 @@ from dataclasses import dataclass, replace
 import json
 import math
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from crane_core.config import CraneConfig
 from crane_core.metrics import compute_metrics
+from crane_core.move_optimum import optimize_moves, Playback
+from crane_core.mpc import EnergySwingMpc
 from crane_core.registry import BASELINE_NAMES, make_controller
 from crane_core.simulation import simulate, Trajectory
 
@@ -149,6 +151,80 @@ def smoothing_section(records: list[dict]) -> str:
     return '\n'.join([smoothing_table(records), '',
                       *(f'- [{"x" if ok else " "}] {text}'
                         for text, ok in smoothing_checks(records))])
+
+
+# Set-ups of the comparison with the nonlinear optimum: --set overrides of the nominal task.
+OPTIMUM_SETUPS = {
+    'nominal': (),
+    'heavier crane (M, m x 3)': ('plant.M=21', 'plant.m=3.075'),
+    'shorter move (p_d = 0.3 m, T = 3 s)': ('task.p_d=0.3', 'task.T=3'),
+}
+OPTIMUM_GAP_LIMIT = 0.03    # issue 11: the MPC's J within 3 % of the optimum's
+
+
+def optimum_runs(load: Callable[[Sequence[str]], CraneConfig]) -> list[dict]:
+    """Run the MPC in closed loop and the nonlinear optimum (from its plan) on each set-up.
+
+    ``load`` takes --set overrides of the nominal task. Both J are of runs on the simulated
+    crane: the optimum's moves are played back.
+    """
+    records = []
+    for setup, overrides in OPTIMUM_SETUPS.items():
+        config = load(overrides)
+        for alpha in ALPHAS:
+            mpc = compute_metrics(simulate(config, make_controller('mpc', config, alpha)),
+                                  config, alpha)
+            planner = EnergySwingMpc(config, alpha)
+            planner.start((0.0, 0.0, 0.0, 0.0))
+            optimum = optimize_moves(config, alpha, planner.plan[1])
+            played = compute_metrics(simulate(config, Playback(config, optimum.moves)),
+                                     config, alpha)
+            records.append({'setup': setup, 'alpha': alpha, 'mpc_objective': mpc['objective'],
+                            'mpc_terminal_met': mpc['terminal_met'],
+                            'optimum_objective': played['objective'],
+                            'optimum_terminal_met': played['terminal_met'],
+                            'solver': f'{optimum.message} ({optimum.iterations} iterations)'})
+    return records
+
+
+def optimum_gap(record: dict) -> float:
+    return relative(record['mpc_objective'], record['optimum_objective'])
+
+
+def optimum_table(records: list[dict]) -> str:
+    """Markdown: J of the closed-loop MPC beside J of the nonlinear optimum, per set-up."""
+    lines = ['| set-up | alpha | J MPC | J optimum | MPC above optimum | terminal met MPC / '
+             'optimum | SLSQP |', '| --- | --- | --- | --- | --- | --- | --- |']
+    for r in records:
+        lines.append(f'| {r["setup"]} | {r["alpha"]:g} | {r["mpc_objective"]:.6f} '
+                     f'| {r["optimum_objective"]:.6f} | {100.0 * optimum_gap(r):+.2f} % '
+                     f'| {r["mpc_terminal_met"]} / {r["optimum_terminal_met"]} '
+                     f'| {r["solver"]} |')
+    return '\n'.join(lines)
+
+
+def optimum_checks(records: list[dict]) -> list[tuple[str, bool]]:
+    """List the targets: the MPC's J within OPTIMUM_GAP_LIMIT of the optimum, both arrive."""
+    return [(f'{r["setup"]}, alpha = {r["alpha"]:g}: MPC J {100.0 * optimum_gap(r):+.2f} % '
+             f'from the optimum, within {100.0 * OPTIMUM_GAP_LIMIT:g} %, terminal met',
+             optimum_gap(r) <= OPTIMUM_GAP_LIMIT and r['mpc_terminal_met']
+             and r['optimum_terminal_met']) for r in records]
+
+
+def write_optimum(path: Path, records: list[dict]) -> None:
+    text = [
+        '# The MPC beside the nonlinear optimum of the same task',
+        '',
+        'Written by `./crane reproduce --optimum`. J (27) of the MPC in closed loop beside J of '
+        'the moves a(1..K) optimized directly on the nonlinear crane with friction '
+        "(`crane_core/move_optimum.py`: SLSQP from the MPC's plan at t = 0, the same "
+        'constraints), both measured on the simulated crane. The optimum is a local one.',
+        '',
+        optimum_table(records),
+        '',
+        *(f'- [{"x" if ok else " "}] {text}' for text, ok in optimum_checks(records)),
+    ]
+    path.write_text('\n'.join(text) + '\n')
 
 
 def relative(ours: float, theirs: float) -> float:
