@@ -147,8 +147,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
               f'{record["run_max_swing_rad"]:.4f} rad  '
               f'arrival = {reproduce.shown_time(record["arrival_time_s"])} s')
     reproduce.write_results(out / 'baselines.json', baseline_records)
+    smoothing = reproduce.smoothing_runs(paper_case)
     reproduce.write_tables(out / 'tables.md', records,
-                           reproduce.move_penalty_effect(paper_case), baseline_records,
+                           reproduce.smoothing_section(smoothing), baseline_records,
                            reproduce.sensor_noise_effect(paper_case,
                                                          lambda name: load(name, args.set)))
     end = load(None, args.set).task.T + 1.0
@@ -164,8 +165,15 @@ def run_reproduce(args: argparse.Namespace) -> int:
     figures.plot_runs(out / 'figures' / 'controllers_nominal.png',
                       'nominal: the MPC (alpha = 0.01) and the baselines', nominal_runs,
                       load(None, args.set).task.T + reproduce.BASELINE_HOLD)
-    failed = [text for text, ok in [*reproduce.target_checks(records),
-                                    *reproduce.baseline_checks(baseline_records)] if not ok]
+    checks = [*reproduce.target_checks(records), *reproduce.baseline_checks(baseline_records),
+              *reproduce.smoothing_checks(smoothing)]
+    if args.optimum:
+        optimum = reproduce.optimum_runs(
+            lambda overrides: load('nominal', [PAPER_SENSING, *args.set, *overrides]))
+        reproduce.write_optimum(out / 'optimum.md', optimum)
+        print(reproduce.optimum_table(optimum))
+        checks += reproduce.optimum_checks(optimum)
+    failed = [text for text, ok in checks if not ok]
     pictures = len(list((out / 'figures').glob('*.png')))
     print(f'wrote {out / "results.json"}, {out / "baselines.json"}, {out / "tables.md"} and '
           f'{pictures} figures in '
@@ -561,6 +569,9 @@ def parser() -> argparse.ArgumentParser:
     reproduce = commands.add_parser('reproduce', help='Sec. 5 of the paper, ours beside theirs')
     add_set_option(reproduce)
     reproduce.add_argument('--out', default='out/reproduce', help='output directory')
+    reproduce.add_argument('--optimum', action='store_true',
+                           help='also compare the MPC with the nonlinear optimum of the task on '
+                                'three set-ups (optimum.md; adds about 3 min)')
     reproduce.set_defaults(handler=run_reproduce, alpha=None, destinations=out_destination)
     bench = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
                                 '--recording: what recording costs; or --realtime: commands '

@@ -4,12 +4,14 @@ from dataclasses import dataclass, replace
 import json
 import math
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from crane_core.config import CraneConfig
 from crane_core.metrics import compute_metrics
+from crane_core.move_optimum import optimize_moves, Playback
+from crane_core.mpc import EnergySwingMpc
 from crane_core.registry import BASELINE_NAMES, make_controller
 from crane_core.simulation import simulate, Trajectory
 
@@ -83,21 +85,146 @@ def run_case(case: Case, load: Callable[[str], CraneConfig]) -> tuple[dict, Traj
     return record, trajectory
 
 
-def move_penalty_effect(load: Callable[[str], CraneConfig], alpha: float = 0.01) -> str:
-    """Markdown: the nominal MPC with and without the acceleration-change penalty."""
-    lines = ['| accel_change_weight | J | E [J] | max swing [rad] | sum of move changes '
-             '[m/s^2] | largest move change [m/s^2] |', '| --- | --- | --- | --- | --- | --- |']
-    configured = load('nominal').mpc.accel_change_weight
-    for weight in (0.0, configured):
-        config = load('nominal')
-        config = replace(config, mpc=replace(config.mpc, accel_change_weight=weight))
-        controller = make_controller('mpc', config, alpha)
-        metrics = compute_metrics(simulate(config, controller), config, alpha)
-        changes = np.abs(np.diff([0.0, *[r.command for r in controller.reports]]))
-        lines.append(f'| {weight:g} | {metrics["objective"]:.5f} | {metrics["energy_J"]:.4f} '
-                     f'| {metrics["max_swing_rad"]:.5f} | {changes.sum():.3f} '
-                     f'| {changes.max():.3f} |')
+# Issue 11: the smoothing costs at most this fraction of J at each alpha; the nominal
+# alpha = 0 max swing with it stays within SMOOTH_SWING_LIMIT [rad].
+SMOOTHING_COST_LIMIT = 0.01
+SMOOTH_SWING_LIMIT = 0.0057
+
+
+def smoothing_runs(load: Callable[[str], CraneConfig]) -> list[dict]:
+    """Run the nominal MPC at each alpha with the smoothing penalty off and as configured.
+
+    Each record: alpha, then per setting ('off', 'on') J, E, max swing and the sum and the
+    largest of |a(i) - a(i-1)| over the K moves (a(0) = 0).
+    """
+    records = []
+    for alpha in ALPHAS:
+        record = {'alpha': alpha}
+        for setting in ('off', 'on'):
+            config = load('nominal')
+            if setting == 'off':
+                config = replace(config, mpc=replace(config.mpc, smoothing_weight=0.0))
+            controller = make_controller('mpc', config, alpha)
+            metrics = compute_metrics(simulate(config, controller), config, alpha)
+            moves = [r.command for r in controller.reports[:config.control_moves]]
+            changes = np.abs(np.diff([0.0, *moves]))
+            record[setting] = {'objective': metrics['objective'], 'energy_J': metrics['energy_J'],
+                               'max_swing_rad': metrics['max_swing_rad'],
+                               'change_sum': float(changes.sum()),
+                               'change_max': float(changes.max())}
+        records.append(record)
+    return records
+
+
+def smoothing_cost(record: dict) -> float:
+    return relative(record['on']['objective'], record['off']['objective'])
+
+
+def smoothing_table(records: list[dict]) -> str:
+    """Markdown: J and the move changes without and with the smoothing penalty, per alpha."""
+    lines = ['| alpha | J without | J with | cost | max swing without / with [rad] '
+             '| sum of move changes without / with [m/s^2] | largest move change without / '
+             'with [m/s^2] |', '| --- | --- | --- | --- | --- | --- | --- |']
+    for r in records:
+        off, on = r['off'], r['on']
+        lines.append(f'| {r["alpha"]:g} | {off["objective"]:.6f} | {on["objective"]:.6f} '
+                     f'| {100.0 * smoothing_cost(r):+.2f} % '
+                     f'| {off["max_swing_rad"]:.5f} / {on["max_swing_rad"]:.5f} '
+                     f'| {off["change_sum"]:.3f} / {on["change_sum"]:.3f} '
+                     f'| {off["change_max"]:.3f} / {on["change_max"]:.3f} |')
     return '\n'.join(lines)
+
+
+def smoothing_checks(records: list[dict]) -> list[tuple[str, bool]]:
+    """List the smoothing targets: cost within SMOOTHING_COST_LIMIT, the alpha = 0 swing."""
+    checks = [(f'nominal, alpha = {r["alpha"]:g}: the smoothing costs '
+               f'{100.0 * smoothing_cost(r):+.2f} % of J <= {100.0 * SMOOTHING_COST_LIMIT:g} %',
+               smoothing_cost(r) <= SMOOTHING_COST_LIMIT) for r in records]
+    swing = next(r for r in records if r['alpha'] == 0.0)['on']['max_swing_rad']
+    checks.append((f'nominal, alpha = 0, smoothed: max swing {swing:.5f} rad <= '
+                   f'{SMOOTH_SWING_LIMIT} rad', swing <= SMOOTH_SWING_LIMIT))
+    return checks
+
+
+def smoothing_section(records: list[dict]) -> str:
+    """Markdown: the smoothing table and its targets."""
+    return '\n'.join([smoothing_table(records), '',
+                      *(f'- [{"x" if ok else " "}] {text}'
+                        for text, ok in smoothing_checks(records))])
+
+
+# Set-ups of the comparison with the nonlinear optimum: --set overrides of the nominal task.
+OPTIMUM_SETUPS = {
+    'nominal': (),
+    'heavier crane (M, m x 3)': ('plant.M=21', 'plant.m=3.075'),
+    'shorter move (p_d = 0.3 m, T = 3 s)': ('task.p_d=0.3', 'task.T=3'),
+}
+OPTIMUM_GAP_LIMIT = 0.03    # issue 11: the MPC's J within 3 % of the optimum's
+
+
+def optimum_runs(load: Callable[[Sequence[str]], CraneConfig]) -> list[dict]:
+    """Run the MPC in closed loop and the nonlinear optimum (from its plan) on each set-up.
+
+    ``load`` takes --set overrides of the nominal task. Both J are of runs on the simulated
+    crane: the optimum's moves are played back.
+    """
+    records = []
+    for setup, overrides in OPTIMUM_SETUPS.items():
+        config = load(overrides)
+        for alpha in ALPHAS:
+            mpc = compute_metrics(simulate(config, make_controller('mpc', config, alpha)),
+                                  config, alpha)
+            planner = EnergySwingMpc(config, alpha)
+            planner.start((0.0, 0.0, 0.0, 0.0))
+            optimum = optimize_moves(config, alpha, planner.plan[1])
+            played = compute_metrics(simulate(config, Playback(config, optimum.moves)),
+                                     config, alpha)
+            records.append({'setup': setup, 'alpha': alpha, 'mpc_objective': mpc['objective'],
+                            'mpc_terminal_met': mpc['terminal_met'],
+                            'optimum_objective': played['objective'],
+                            'optimum_terminal_met': played['terminal_met'],
+                            'solver': f'{optimum.message} ({optimum.iterations} iterations)'})
+    return records
+
+
+def optimum_gap(record: dict) -> float:
+    return relative(record['mpc_objective'], record['optimum_objective'])
+
+
+def optimum_table(records: list[dict]) -> str:
+    """Markdown: J of the closed-loop MPC beside J of the nonlinear optimum, per set-up."""
+    lines = ['| set-up | alpha | J MPC | J optimum | MPC above optimum | terminal met MPC / '
+             'optimum | SLSQP |', '| --- | --- | --- | --- | --- | --- | --- |']
+    for r in records:
+        lines.append(f'| {r["setup"]} | {r["alpha"]:g} | {r["mpc_objective"]:.6f} '
+                     f'| {r["optimum_objective"]:.6f} | {100.0 * optimum_gap(r):+.2f} % '
+                     f'| {r["mpc_terminal_met"]} / {r["optimum_terminal_met"]} '
+                     f'| {r["solver"]} |')
+    return '\n'.join(lines)
+
+
+def optimum_checks(records: list[dict]) -> list[tuple[str, bool]]:
+    """List the targets: the MPC's J within OPTIMUM_GAP_LIMIT of the optimum, both arrive."""
+    return [(f'{r["setup"]}, alpha = {r["alpha"]:g}: MPC J {100.0 * optimum_gap(r):+.2f} % '
+             f'from the optimum, within {100.0 * OPTIMUM_GAP_LIMIT:g} %, terminal met',
+             optimum_gap(r) <= OPTIMUM_GAP_LIMIT and r['mpc_terminal_met']
+             and r['optimum_terminal_met']) for r in records]
+
+
+def write_optimum(path: Path, records: list[dict]) -> None:
+    text = [
+        '# The MPC beside the nonlinear optimum of the same task',
+        '',
+        'Written by `./crane reproduce --optimum`. J (27) of the MPC in closed loop beside J of '
+        'the moves a(1..K) optimized directly on the nonlinear crane with friction '
+        "(`crane_core/move_optimum.py`: SLSQP from the MPC's plan at t = 0, the same "
+        'constraints), both measured on the simulated crane. The optimum is a local one.',
+        '',
+        optimum_table(records),
+        '',
+        *(f'- [{"x" if ok else " "}] {text}' for text, ok in optimum_checks(records)),
+    ]
+    path.write_text('\n'.join(text) + '\n')
 
 
 def relative(ours: float, theirs: float) -> float:
@@ -332,7 +459,7 @@ def sensor_noise_effect(load_ideal: Callable[[str], CraneConfig],
     return '\n'.join(lines)
 
 
-def write_tables(path: Path, records: list[dict], penalty_table: str,
+def write_tables(path: Path, records: list[dict], smoothing: str,
                  baseline_records: list[dict], noise_table: str) -> None:
     checks = target_checks(records)
     text = [
@@ -359,12 +486,13 @@ def write_tables(path: Path, records: list[dict], penalty_table: str,
         '',
         outcome_table(records),
         '',
-        '## The acceleration-change penalty',
+        '## The smoothing penalty',
         '',
-        'Nominal move, alpha = 0.01, MPC in closed loop, with the penalty off and at its '
-        'configured weight (`mpc.accel_change_weight`).',
+        'Nominal move, MPC in closed loop, with the penalty on acceleration changes off and '
+        'at its configured weight (`mpc.smoothing_weight`, relative to the scale of J at each '
+        'alpha). Cost is (J with - J without) / J without; move changes are over the K moves.',
         '',
-        penalty_table,
+        smoothing,
         '',
         '## Sensor noise',
         '',
