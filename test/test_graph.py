@@ -120,18 +120,18 @@ def test_non_finite_inputs_are_dropped_and_counted(graph, short_move):
     assert metrics['terminal_met']
 
 
-def test_realtime_run_reports_its_timing(graph, short_move):
-    # Timing figures are measured by `./crane run --mode realtime`, not enforced here.
+def test_a_realtime_move_lands_with_its_commands_on_time(graph, short_move):
+    # Each command is prepared a period ahead and applied by the drive at its instant, so
+    # the move does not depend on how long the solve and the transport took (the zero-delay
+    # MPC acted on a state that had moved on: 2 cm off with one core busy). Lateness figures
+    # are measured by `./crane bench --realtime`, not enforced here.
     _, running = graph(*short_move, mode='realtime')
     with running:
         running.wait_connected()
         metrics, _ = running.run_move()
-    assert isinstance(metrics['deadline_misses'], int) and metrics['deadline_misses'] >= 0
-    assert metrics['command_latency_p99_ms'] > 0.0 and metrics['real_time_factor'] > 0.0
-    # The loop closed and the crane went where it was sent, not stopped by its own watchdog.
-    # How near depends on the command latency, which the MPC does not model, and so on the
-    # machine's load (2 cm off with one core busy): `./crane run --mode realtime` measures it.
-    assert abs(metrics['final_position_m'] - 0.2) < 0.05
+    assert metrics['command_lateness_p50_ms'] is not None      # the drive timed them
+    assert abs(metrics['final_position_m'] - 0.2) < 1e-3
+    assert abs(metrics['final_velocity_mps']) < 2e-3
 
 
 def test_measurements_follow_rep_2003_in_a_realtime_graph(graph, short_move):

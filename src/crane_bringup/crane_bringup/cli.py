@@ -148,10 +148,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
               f'arrival = {reproduce.shown_time(record["arrival_time_s"])} s')
     reproduce.write_results(out / 'baselines.json', baseline_records)
     smoothing = reproduce.smoothing_runs(paper_case)
+    preparation = reproduce.preparation_cost(paper_case)
+    print(f'commands prepared a period ahead, against the zero-delay setting:\n{preparation}')
     reproduce.write_tables(out / 'tables.md', records,
                            reproduce.smoothing_section(smoothing), baseline_records,
                            reproduce.sensor_noise_effect(paper_case,
-                                                         lambda name: load(name, args.set)))
+                                                         lambda name: load(name, args.set)),
+                           preparation)
     end = load(None, args.set).task.T + 1.0
     for case in runs:
         if case.controller == 'mpc':

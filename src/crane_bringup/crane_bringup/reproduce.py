@@ -459,15 +459,45 @@ def sensor_noise_effect(load_ideal: Callable[[str], CraneConfig],
     return '\n'.join(lines)
 
 
+def preparation_cost(load: Callable[[str], CraneConfig]) -> str:
+    """Markdown: the MPC in the paper's zero-delay setting beside commands prepared ahead.
+
+    Zero delay (``timing.prepare_ahead: false``): the command for t_k comes from the state at
+    t_k and acts at once, which a real computer cannot do. Prepared: it comes from the state
+    at t_(k-1) predicted to t_k by (14), a period early. Nominal at every alpha, and the
+    disturbed and changed cases at alpha = 0.01.
+    """
+    lines = ['| scenario | alpha | J zero delay | J prepared | cost | p(T) - p_d [mm] zero '
+             'delay / prepared | terminal met |', '| --- | --- | --- | --- | --- | --- | --- |']
+    cases = [('nominal', alpha) for alpha in ALPHAS] + [
+        (scenario, 0.01) for scenario in (*DISTURBANCES[1:], *PARAMETER_CHANGES)]
+    for scenario, alpha in cases:
+        runs = []
+        for prepared in (False, True):
+            config = load(scenario)
+            config = replace(config, timing=replace(config.timing, prepare_ahead=prepared))
+            runs.append((compute_metrics(simulate(config, make_controller('mpc', config, alpha)),
+                                         config, alpha), config))
+        (zero, config), (ahead, _) = runs
+        misses = ' / '.join(f'{1e3 * (m["final_position_m"] - config.task.p_d):+.3f}'
+                            for m, _ in runs)
+        lines.append(f'| {scenario} | {alpha:g} | {zero["objective"]:.5f} '
+                     f'| {ahead["objective"]:.5f} '
+                     f'| {100 * relative(ahead["objective"], zero["objective"]):+.2f} % '
+                     f'| {misses} | {zero["terminal_met"]} / {ahead["terminal_met"]} |')
+    return '\n'.join(lines)
+
+
 def write_tables(path: Path, records: list[dict], smoothing: str,
-                 baseline_records: list[dict], noise_table: str) -> None:
+                 baseline_records: list[dict], noise_table: str, preparation: str) -> None:
     checks = target_checks(records)
     text = [
         '# Sec. 5 of the paper reproduced',
         '',
         'Written by `./crane reproduce`. Our batch closed-loop runs (nonlinear plant with '
         'friction, integrated every t_0 = 0.5 ms; the controller is given the true state every '
-        't_c = 0.1 s, as in the paper) beside the numbers the paper reports. Differences are '
+        't_c = 0.1 s, as in the paper, and prepares each command a period ahead, '
+        '`timing.prepare_ahead`) beside the numbers the paper reports. Differences are '
         '(ours - paper) / paper.',
         '',
         '## Targets',
@@ -502,6 +532,15 @@ def write_tables(path: Path, records: list[dict], smoothing: str,
         '`./crane run`.',
         '',
         noise_table,
+        '',
+        '## Commands prepared a period ahead',
+        '',
+        "The paper's zero-delay setting, where the command for t_k is computed from the state "
+        'at t_k and acts at once, beside ours, where it is computed during the period before '
+        'from the state predicted to t_k (so that it is at the drive on time on a real '
+        'computer). Cost is (J prepared - J zero delay) / J zero delay; true state.',
+        '',
+        preparation,
         '',
         *baseline_section(baseline_records),
         '## Where we differ from the paper, and why',

@@ -95,3 +95,15 @@ def test_a_move_whose_start_is_not_kept_is_refused_and_memory_stays_bounded(load
     assert len(metrics.samples) <= 2 * IDLE_HISTORY
     assert not metrics.start(50, config, 0.01)                    # dropped from the history
     assert metrics.start(100 + 5 * IDLE_HISTORY - 1, config, 0.01)
+
+
+def test_a_move_announced_before_its_first_instant_is_measured(load):
+    # a controller that prepares its commands announces the move a period ahead (realtime)
+    config = load('metrics.hold_window=0.5', 'task.T=2')
+    metrics = MoveMetrics()
+    metrics.add(0, (0.0,) * 4, 0.0)
+    assert metrics.start(200, config, 0.01)
+    end = metrics.end_sample
+    results = [metrics.add(n, (0.0,) * 4, 0.0) for n in range(1, end + 1)]
+    assert all(r is None for r in results[:-1]) and results[-1] is not None
+    assert not MoveMetrics().start(IDLE_HISTORY + 1, config, 0.01)    # too far ahead

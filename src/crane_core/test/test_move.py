@@ -7,6 +7,7 @@ from crane_core.controller import (config_for_goal, Controller, InfeasibleTaskEr
                                    MAX_MOVE_DURATION, SafeStop)
 from crane_core.metrics import compute_metrics
 from crane_core.move import Move, Supervisor
+from crane_core.prediction import CommandedAccelerations
 from crane_core.registry import BASELINE_NAMES, CONTROLLER_NAMES, make_controller, \
     start_controller
 from crane_core.simulation import simulate
@@ -143,3 +144,35 @@ def test_a_move_from_a_slowly_moving_swinging_crane_arrives(load, name):
                   'metrics.hold_window=0.5')
     run = simulate(config, make_controller(name, config), start_state=(0.0, -4e-4, 3e-3, 0.0))
     assert compute_metrics(run, config, config.mpc.alpha)['arrival_time_s'] is not None
+
+
+class Recording(Controller):
+    """A constant acceleration that records the states it is given, by time."""
+
+    def __init__(self, period=0.1, accel=0.05):
+        self.period, self.accel, self.seen = period, accel, {}
+
+    def command(self, time, state):
+        self.seen[round(time / self.period)] = np.array(state, dtype=float)
+        return self.accel if time < 2.0 else -self.accel
+
+
+@pytest.mark.parametrize('prepare_ahead', [False, True])
+def test_a_prepared_command_plans_from_the_state_predicted_to_its_instant(load, prepare_ahead):
+    config = load('task.T=4', 'metrics.hold_window=0.5',
+                  f'timing.prepare_ahead={str(prepare_ahead).lower()}')
+    controller = Recording()
+    run = simulate(config, controller)
+    per_period = config.timing.samples_per_control
+    commanded = CommandedAccelerations(config.timing.t_0, config.plant)
+    for k in range(1, 40):
+        commanded.command((k - 1) * per_period, controller.accel if k - 1 < 20
+                          else -controller.accel)
+        true_state = run.state[k * per_period]
+        if not prepare_ahead:          # the paper's zero delay: the state at the instant
+            np.testing.assert_array_equal(controller.seen[k], true_state)
+            continue
+        before = run.state[(k - 1) * per_period]
+        predicted = commanded.predict(before, (k - 1) * per_period, k * per_period)
+        np.testing.assert_allclose(controller.seen[k], predicted, rtol=0, atol=1e-12)
+        assert not np.array_equal(controller.seen[k], true_state)   # friction: not exact
