@@ -215,7 +215,9 @@ class ShrinkingHorizonQp:
 
     def _base_values(self, p_upper: sparse.csc_matrix) -> np.ndarray:
         values = p_upper.data.copy()
-        values[self._speed_p_index] = 0.0            # set per period by energy_terms
+        # less the pattern's placeholder; energy_terms adds the dissipation per period to what
+        # stays (E_mech of v(K)): overwriting it made P indefinite, which DAQP refuses
+        values[self._speed_p_index] -= 1.0
         return values
 
     def set_plant(self, plant: PlantParams) -> None:
@@ -338,13 +340,15 @@ class ShrinkingHorizonQp:
         weights[self.moves] *= 0.5
         slope, curvature = friction_power(reference_speed)
         p_data = self._p_base.copy()
-        p_data[self._speed_p_index] = self._alpha * weights * curvature
+        p_data[self._speed_p_index] += self._alpha * weights * curvature
         q = self._q_base.copy()
         q[self.layout.x[:, 1]] += self._alpha * weights * (slope - curvature * reference_speed)
         return p_data, q
 
     def solve(self, k: int, state: np.ndarray, applied: np.ndarray, p_data: np.ndarray,
-              q: np.ndarray, warm: np.ndarray | None, soft: bool) -> Solution:
+              q: np.ndarray, warm: np.ndarray | None, soft: bool,
+              iteration_bound: int) -> Solution:
+        """Solve the period's QP with at most ``iteration_bound`` OSQP iterations."""
         moves_left = self.moves - k
         if soft and moves_left <= TERMINAL_CONDITIONS:
             # No more moves than terminal conditions: least squares on the misses (see the
@@ -362,6 +366,7 @@ class ShrinkingHorizonQp:
             max_iter = SHORT_HARD_ITERATIONS
         elif not soft and moves_left == TERMINAL_CONDITIONS:
             max_iter = SQUARE_HARD_ITERATIONS
+        max_iter = min(max_iter, iteration_bound)
         if moves_left <= END_GAME_MOVES:
             self._solver.update_settings(eps_abs=END_GAME_TOLERANCE, eps_rel=0.0,
                                          polishing=True, rho=END_GAME_RHO, max_iter=max_iter)
