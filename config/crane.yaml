@@ -99,6 +99,10 @@ mpc:
   constraint_penalty: 100.0
   tolerance: 1.0e-5          # OSQP absolute and relative tolerance (rows in tolerance units)
   max_iterations: 4000       # OSQP iterations per solve
+  # The bound on a period's work after the start: OSQP iterations of all its solves (hard
+  # try and soft). A period that reaches it applies the previous plan's move and is reported
+  # as such (./crane bench counts those periods and what they cost in J).
+  period_iterations: 2500
   plan_iterations: 30        # convexification rounds at the start of a move
   plan_tolerance: 1.0e-6     # they stop when no planned speed moves by more [m/s]
 

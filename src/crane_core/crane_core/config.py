@@ -176,6 +176,7 @@ class MpcConfig:
     constraint_penalty: float = _check(_positive)
     tolerance: float = _check(_positive)
     max_iterations: int = _check(_positive, int)
+    period_iterations: int = _check(_positive, int)
     plan_iterations: int = _check(_positive, int)
     plan_tolerance: float = _check(_positive)
 

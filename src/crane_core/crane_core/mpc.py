@@ -49,6 +49,7 @@ class StepReport:
     softened: bool
     convexification_rounds: int
     command: float
+    bound_reached: bool = False     # the period's iterations ran out: the last plan stands
 
 
 def friction_power(velocity: np.ndarray, config: CraneConfig):
@@ -109,30 +110,39 @@ class EnergySwingMpc(Controller):
         slope = slope - self.config.friction.f_r0 * (np.sign(speeds) - self._direction)
         return slope, curvature
 
-    def _plan(self, k: int, state: np.ndarray, reference_speed: np.ndarray, rounds: int):
-        """Convexify and solve up to ``rounds`` times: hard first, soft if it must be."""
+    def _plan(self, k: int, state: np.ndarray, reference_speed: np.ndarray, rounds: int,
+              bound: int):
+        """Convexify and solve up to ``rounds`` times: hard first, soft if it must be.
+
+        Each round may spend ``bound`` solver iterations in all (hard and soft try): a bound on
+        the work, counted in iterations so that runs stay reproducible.
+        """
         qp = self.qp
         warm = self._last
         soft = False
-        iterations, solve_time = 0, 0.0
+        iterations, solve_time, bound_reached = 0, 0.0, False
         for done in range(1, rounds + 1):
+            budget = bound
             p_data, q = qp.energy_terms(k, reference_speed, self._friction)
-            result = qp.solve(k, state, self._applied, p_data, q, warm, soft)
-            if result.status not in SOLVED and not soft:
+            result = qp.solve(k, state, self._applied, p_data, q, warm, soft, budget)
+            budget -= result.iterations
+            if result.status not in SOLVED and not soft and budget > 0:
                 soft = True
                 iterations += result.iterations
                 solve_time += result.solve_time_s
-                result = qp.solve(k, state, self._applied, p_data, q, warm, soft)
+                result = qp.solve(k, state, self._applied, p_data, q, warm, soft, budget)
+                budget -= result.iterations
             iterations += result.iterations
             solve_time += result.solve_time_s
             if result.z is None or result.status not in SOLVED:
+                bound_reached = budget <= 0
                 break
             speeds = result.z[qp.layout.x[:, 1]]
             change = float(np.max(np.abs(speeds[k + 1:] - reference_speed[k + 1:])))
             reference_speed, warm = speeds, result.z
             if change <= self.config.mpc.plan_tolerance:
                 break
-        return result, iterations, solve_time, done
+        return result, iterations, solve_time, done, bound_reached
 
     def start(self, state: Sequence[float]) -> None:
         """Plan the move from ``state`` at t = 0; raise InfeasibleTaskError if it cannot be."""
@@ -151,8 +161,10 @@ class EnergySwingMpc(Controller):
         if self.record_qps:
             self.qp.qp_log = []
         reference = np.full(self.moves + 1, distance / cfg.task.T)   # the mean speed
-        result, iterations, solve_time, rounds = self._plan(
-            0, self._relative(state), reference, cfg.mpc.plan_iterations)
+        # before the move: no plan to fall back on, so a hard and a soft try in full per round
+        result, iterations, solve_time, rounds, _ = self._plan(
+            0, self._relative(state), reference, cfg.mpc.plan_iterations,
+            2 * cfg.mpc.max_iterations)
         if result.z is None or result.status not in SOLVED or result.softened:
             raise InfeasibleTaskError(
                 f'no plan moves the crane to p_d = {cfg.task.p_d} m in task.T = {cfg.task.T} s '
@@ -194,8 +206,8 @@ class EnergySwingMpc(Controller):
             self.reports.append(StepReport(time, 'hold', 0, 0.0, False, 0, accel))
             return accel
         moves = self.qp.layout.a
-        result, iterations, solve_time, rounds = self._plan(
-            k, x, self._last[self.qp.layout.x[:, 1]], 1)
+        result, iterations, solve_time, rounds, bound_reached = self._plan(
+            k, x, self._last[self.qp.layout.x[:, 1]], 1, self.config.mpc.period_iterations)
         if result.z is not None and result.status in SOLVED:
             self._last = result.z
         # else the previous plan's move for this period stands
@@ -204,7 +216,7 @@ class EnergySwingMpc(Controller):
         self._applied[k] = accel
         self._set_plan(k)
         self.reports.append(StepReport(time, result.status, iterations, solve_time,
-                                       result.softened, rounds, accel))
+                                       result.softened, rounds, accel, bound_reached))
         return accel
 
     def _set_plan(self, k: int) -> None:

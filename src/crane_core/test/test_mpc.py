@@ -209,3 +209,37 @@ def test_a_sigint_that_osqp_caught_reaches_the_process_handler(status, raised):
     finally:
         signal.signal(signal.SIGINT, previous)
     assert received == ([signal.SIGINT] if raised else [])
+
+
+class PlanKeeping(EnergySwingMpc):
+    """The MPC, keeping the moves it planned before each period."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.moves_before: list = []
+
+    def command(self, time, state):
+        self.moves_before.append(None if self.plan is None else self.plan[1].copy())
+        return super().command(time, state)
+
+
+def test_a_period_that_reaches_the_bound_applies_the_last_plan(load):
+    # 40 OSQP iterations a period: fewer than many periods of a disturbed move need
+    config = load('disturbance.kind=impulse', 'mpc.period_iterations=40')
+    runs = []
+    for _ in range(2):
+        mpc = PlanKeeping(config)
+        simulate(config, mpc)
+        runs.append(mpc)
+    reached = [n for n, r in enumerate(runs[0].reports) if r.bound_reached]
+    assert reached and reached[0] >= 1               # never the start plan
+    for n in reached:
+        report = runs[0].reports[n]
+        assert report.status not in SOLVED and report.iterations <= 40
+        assert report.command == runs[0].moves_before[n][1]   # the move planned for it
+    commands = np.array([r.command for r in runs[0].reports])
+    assert np.all(np.isfinite(commands)) and np.max(np.abs(commands)) <= config.limits.a_max
+    # bounded in iterations, not time: the same run twice
+    assert [r.command for r in runs[1].reports] == list(commands)
+    reached_twice = [n for n, r in enumerate(runs[1].reports) if r.bound_reached]
+    assert reached_twice == reached
