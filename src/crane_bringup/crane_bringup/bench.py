@@ -1,5 +1,11 @@
-"""Solve-time benchmark of the MPC, with Clarabel solving the very same QPs beside OSQP."""
+"""Solve-time benchmark of the MPC: OSQP in the loop; DAQP and Clarabel on the same QPs.
 
+DAQP solves the QPs of each run in order, condensed, each warm-started from the active set of
+the one before. The bound on a period's iterations (``mpc.period_iterations``) is measured
+by how many periods reach it and by J against a run with a generous bound.
+"""
+
+from dataclasses import replace
 import time as clock
 from typing import Callable
 
@@ -8,12 +14,17 @@ import numpy as np
 from scipy import sparse
 
 from crane_core.config import CraneConfig
+from crane_core.metrics import compute_metrics
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import RecordedQp, solve_passing_interrupts, SOLVED
+from crane_core.qp_condensed import DaqpSolver
 from crane_core.simulation import simulate
 
 SCENARIOS = ('nominal', 'random', 'impulse', 'sine', 'rope_change', 'mass_change')
 ALPHAS = (1.0, 0.0, 0.01)
+SOLVERS = ('osqp', 'daqp', 'clarabel')
+DAQP_ITERATIONS = 1000        # DAQP's own default limit per QP
+GENEROUS_BOUND = 100          # times mpc.period_iterations: a bound that never binds
 
 
 def clarabel_solve(qp: RecordedQp) -> tuple[float, str, float]:
@@ -39,89 +50,139 @@ def distribution(seconds: list[float]) -> dict:
             'max_ms': float(np.max(milliseconds))}
 
 
+def closed_loop(config: CraneConfig, alpha: float, record: bool):
+    """Run the MPC; return it (QPs kept when ``record``), its periods after the start and J."""
+    mpc = EnergySwingMpc(config, alpha)
+    mpc.record_qps = record
+    trajectory = simulate(config, mpc)
+    periods = [r for r in mpc.reports if r.status != 'hold'][1:]  # [0]: start of move
+    return mpc, periods, compute_metrics(trajectory, config, alpha)['objective']
+
+
+def bound_cost(config: CraneConfig, alpha: float, bounded_j: float) -> dict:
+    """J of the same run with a generous bound, and what the configured bound costs."""
+    generous = replace(config, mpc=replace(
+        config.mpc, period_iterations=GENEROUS_BOUND * config.mpc.period_iterations))
+    _, periods, j = closed_loop(generous, alpha, record=False)
+    return {'J': bounded_j, 'J_generous': j, 'J_cost': bounded_j - j,
+            'generous_iterations_max': max(r.iterations for r in periods)}
+
+
 def run(load: Callable[[str], CraneConfig], scenarios=SCENARIOS, alphas=ALPHAS) -> dict:
-    """Run the MPC on every scenario and alpha; time OSQP per period and Clarabel per QP."""
-    osqp_times, iterations, not_solved, softened = [], [], 0, 0
-    clarabel_times, gaps, reference_failures, disputed = [], [], 0, 0
+    """Run the MPC on every scenario and alpha; time OSQP per period, DAQP and Clarabel per QP."""
+    times = {name: [] for name in SOLVERS}
+    condensing = []
+    iterations, not_solved, softened, bound_reached = [], 0, 0, 0
+    gaps = {'clarabel': [], 'daqp': []}
+    failures = {'clarabel': [0, 0], 'daqp': [0, 0]}    # not solved, of which OSQP solved
     per_case = []
     for scenario in scenarios:
         for alpha in alphas:
-            first_period, first_qp = len(osqp_times), len(gaps)
+            first = {name: len(values) for name, values in times.items()}
             config = load(scenario)
-            mpc = EnergySwingMpc(config, alpha)
-            mpc.record_qps = True
-            simulate(config, mpc)
-            periods = [r for r in mpc.reports if r.status != 'hold'][1:]  # [0]: start of move
-            osqp_times += [r.solve_time_s for r in periods]
+            mpc, periods, j = closed_loop(config, alpha, record=True)
+            times['osqp'] += [r.solve_time_s for r in periods]
             iterations += [r.iterations for r in periods]
             not_solved += sum(r.status not in SOLVED for r in periods)
             softened += sum(r.softened for r in periods)
+            case_bound = sum(r.bound_reached for r in periods)
+            bound_reached += case_bound
+            eliminable = np.zeros(mpc.qp.layout.size, dtype=bool)
+            eliminable[mpc.qp.layout.x.ravel()] = True
+            daqp = DaqpSolver(eliminable, config.mpc.tolerance)
             for qp in mpc.qp.qp_log:
                 objective, status, seconds = clarabel_solve(qp)
-                clarabel_times.append(seconds)
-                if status != 'Solved':
-                    reference_failures += 1
-                    disputed += qp.status in SOLVED
-                    continue
-                gaps.append(abs(qp.objective - objective) / max(abs(objective), 1e-12))
-            case_gaps = np.asarray(gaps[first_qp:])
+                times['clarabel'].append(seconds)
+                compare(gaps['clarabel'], failures['clarabel'], qp, objective,
+                        status == 'Solved')
+                result = daqp.solve(qp.p_upper, qp.q, qp.a, qp.low, qp.high, DAQP_ITERATIONS)
+                times['daqp'].append(result.solver_seconds)
+                condensing.append(result.seconds - result.solver_seconds)
+                compare(gaps['daqp'], failures['daqp'], qp, result.objective,
+                        result.status == 'solved')
             per_case.append({'scenario': scenario, 'alpha': alpha,
-                             'median_ms': 1e3 * float(np.median(osqp_times[first_period:])),
-                             'max_ms': 1e3 * float(np.max(osqp_times[first_period:])),
-                             'iterations_max': int(np.max(iterations[first_period:])),
-                             'qps_over_1e-3': int(np.sum(case_gaps > 1e-3)),
-                             'max_gap': float(np.max(case_gaps))})
-    gaps = np.asarray(gaps)
+                             **{name: distribution(values[first[name]:])
+                                for name, values in times.items()},
+                             'iterations_max': int(np.max(iterations[first['osqp']:])),
+                             'bound_reached': case_bound, **bound_cost(config, alpha, j)})
     return {
-        'periods': len(osqp_times),
-        'qps': len(gaps),
-        'osqp': {**distribution(osqp_times), 'iterations_median': float(np.median(iterations)),
+        'periods': len(times['osqp']),
+        'qps': len(times['clarabel']),
+        'period_iterations': load(scenarios[0]).mpc.period_iterations,
+        'osqp': {**distribution(times['osqp']), 'iterations_median': float(np.median(iterations)),
                  'iterations_max': int(np.max(iterations)), 'periods_not_solved': not_solved,
-                 'periods_softened': softened},
-        'clarabel': {**distribution(clarabel_times), 'qps_not_solved': reference_failures,
-                     'qps_not_solved_but_osqp_solved': disputed},
-        'objective_gap': {'median': float(np.median(gaps)), 'max': float(np.max(gaps)),
-                          'qps_over_1e-3': int(np.sum(gaps > 1e-3))},
+                 'periods_softened': softened, 'periods_bound_reached': bound_reached},
+        'daqp': {**distribution(times['daqp']), 'condensing': distribution(condensing),
+                 'qps_not_solved': failures['daqp'][0],
+                 'qps_not_solved_but_osqp_solved': failures['daqp'][1]},
+        'clarabel': {**distribution(times['clarabel']), 'qps_not_solved': failures['clarabel'][0],
+                     'qps_not_solved_but_osqp_solved': failures['clarabel'][1]},
+        'objective_gap': {name: gap_summary(values) for name, values in gaps.items()},
         'per_case': per_case,
         'terminal_map_condition': terminal_map_conditioning(load('nominal')),
         'scaling_effect': scaling_effect(load('nominal')),
     }
 
 
+def compare(gaps: list, failures: list, qp: RecordedQp, objective: float, solved: bool):
+    """Add the relative objective gap to OSQP's, or count a QP the other solver did not solve."""
+    if not solved:
+        failures[0] += 1
+        failures[1] += qp.status in SOLVED
+    elif qp.status in SOLVED:
+        gaps.append(abs(qp.objective - objective) / max(abs(objective), 1e-12))
+
+
+def gap_summary(gaps: list[float]) -> dict:
+    gaps = np.asarray(gaps)
+    return {'median': float(np.median(gaps)), 'max': float(np.max(gaps)),
+            'qps_over_1e-3': int(np.sum(gaps > 1e-3))}
+
+
 def format_report(result: dict) -> str:
-    osqp, reference = result['osqp'], result['clarabel']
+    osqp = result['osqp']
     lines = [f'{result["periods"]} control periods ({result["qps"]} QPs) over '
-             f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period (OSQP) and per QP '
-             f'(Clarabel, the same QPs):',
-             f'  {"solver":<9} {"median ms":>10} {"p99 ms":>10} {"max ms":>10}']
-    for name, numbers in (('osqp', osqp), ('clarabel', reference)):
+             f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period (OSQP, in the '
+             f'loop) and per QP (DAQP and Clarabel, the same QPs; DAQP: its set-up and solve):',
+             f'  {"solver":<9} {"median ms":>10} {"p99 ms":>10} {"max ms":>10}'
+             f'   {"ratio to OSQP (median, p99, max)":>34}']
+    for name in SOLVERS:
+        numbers = result[name]
         lines.append(f'  {name:<9} {numbers["median_ms"]:>10.3f} {numbers["p99_ms"]:>10.3f} '
-                     f'{numbers["max_ms"]:>10.3f}')
-    lines.append(f'  {"ratio":<9} ' + ' '.join(
-        f'{reference[key] / osqp[key]:>10.2f}' for key in ('median_ms', 'p99_ms', 'max_ms'))
-        + '   (Clarabel / OSQP)')
-    gap = result['objective_gap']
-    lines += [f'OSQP iterations per period: median {osqp["iterations_median"]:.0f}, '
+                     f'{numbers["max_ms"]:>10.3f}   ' + ' '.join(
+                         f'{numbers[key] / osqp[key]:>10.2f}'
+                         for key in ('median_ms', 'p99_ms', 'max_ms')))
+    condensing = result['daqp']['condensing']
+    lines += [f'DAQP: condensing (numpy/scipy, per QP, not in its times above): median '
+              f'{condensing["median_ms"]:.3f} ms, p99 {condensing["p99_ms"]:.3f}, '
+              f'max {condensing["max_ms"]:.3f}',
+              f'OSQP iterations per period: median {osqp["iterations_median"]:.0f}, '
               f'max {osqp["iterations_max"]}; periods not solved: {osqp["periods_not_solved"]}, '
-              f'softened: {osqp["periods_softened"]}',
-              f'objective, OSQP against Clarabel: median relative gap {gap["median"]:.1e}, '
-              f'max {gap["max"]:.1e}, QPs over 1e-3: {gap["qps_over_1e-3"]}',
-              f'QPs Clarabel did not solve: {reference["qps_not_solved"]}, of which OSQP solved '
-              f'{reference["qps_not_solved_but_osqp_solved"]} (the others are hard tries that '
-              f'failed and were repeated soft)',
-              'per case (OSQP):',
-              f'  {"scenario":<12} {"alpha":>5} {"median ms":>10} {"max ms":>8} '
-              f'{"max iter":>8} {"QPs > 1e-3":>10} {"max gap":>8}']
+              f'softened: {osqp["periods_softened"]}, reached the bound of '
+              f'{result["period_iterations"]} iterations: {osqp["periods_bound_reached"]}']
+    for name in ('daqp', 'clarabel'):
+        gap = result['objective_gap'][name]
+        lines += [f'objective, OSQP against {name}: median relative gap {gap["median"]:.1e}, '
+                  f'max {gap["max"]:.1e}, QPs over 1e-3: {gap["qps_over_1e-3"]}; QPs {name} did '
+                  f'not solve: {result[name]["qps_not_solved"]}, of which OSQP solved '
+                  f'{result[name]["qps_not_solved_but_osqp_solved"]} (hard tries, to its '
+                  f'looser tolerance, repeated soft)']
     lines.append('formulation: condition number of the map from the last N moves to x(K): '
                  + ', '.join(f'N = {n}: {c:.3g}' for n, c in result['terminal_map_condition']
                              .items()))
     lines.append('OSQP iterations, cold, first QP of the nominal move: ' + ', '.join(
         f'{name}: {iterations} ({status})' for name, (iterations, status)
         in result['scaling_effect'].items()))
+    lines += ['per case: median / max ms of each solver; OSQP iterations; the bound: periods '
+              'that reached it, J with it and with a generous one',
+              f'  {"scenario":<12} {"alpha":>5} {"osqp":>13} {"daqp":>13} {"clarabel":>13} '
+              f'{"max iter":>8} {"bound hit":>9} {"J":>8} {"J generous":>10} {"cost":>8}']
     for case in result['per_case']:
-        lines.append(f'  {case["scenario"]:<12} {case["alpha"]:>5g} {case["median_ms"]:>10.3f} '
-                     f'{case["max_ms"]:>8.2f} {case["iterations_max"]:>8} '
-                     f'{case["qps_over_1e-3"]:>10} {case["max_gap"]:>8.1e}')
+        shown = ' '.join(f'{case[name]["median_ms"]:>6.3f}/{case[name]["max_ms"]:<6.2f}'
+                         for name in SOLVERS)
+        lines.append(f'  {case["scenario"]:<12} {case["alpha"]:>5g} {shown} '
+                     f'{case["iterations_max"]:>8} {case["bound_reached"]:>9} '
+                     f'{case["J"]:>8.5f} {case["J_generous"]:>10.5f} {case["J_cost"]:>8.1e}')
     return '\n'.join(lines)
 
 

@@ -262,16 +262,21 @@ def test_tune_prints_gains_for_the_config(capsys, monkeypatch):
     assert "'pid' is not one of e2, tke, eem" in capsys.readouterr().err
 
 
-def test_bench_compares_osqp_with_the_reference_solver():
+def test_bench_compares_osqp_with_daqp_and_the_reference_solver():
     from crane_bringup import bench
     result = bench.run(lambda name: cli.load(name, []), scenarios=('nominal',), alphas=(0.01,))
     assert result['periods'] == 69                       # every period after the start plan
     assert result['qps'] >= 70
-    for solver in ('osqp', 'clarabel'):
+    for solver in ('osqp', 'daqp', 'clarabel'):
         numbers = result[solver]
         assert 0 < numbers['median_ms'] <= numbers['p99_ms'] <= numbers['max_ms']
-    assert result['objective_gap']['qps_over_1e-3'] == 0
-    assert 'Clarabel / OSQP' in bench.format_report(result)
+    for solver in ('daqp', 'clarabel'):
+        assert result['objective_gap'][solver]['qps_over_1e-3'] == 0, solver
+    case = result['per_case'][0]
+    # the nominal move never needs the bound: J with it is J with a generous one
+    assert case['bound_reached'] == 0 and case['J'] == case['J_generous']
+    report = bench.format_report(result)
+    assert 'ratio to OSQP' in report and 'reached the bound' in report
 
 
 @pytest.mark.parametrize('options, message', [
