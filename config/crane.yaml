@@ -88,6 +88,13 @@ estimator:
 # The MPC of Sec. 4 (and the open-loop plan, which is the same problem solved once).
 mpc:
   alpha: 0.01                # J = alpha E + (1 - alpha) max |theta|, eq. (27)
+  # The QP solver: osqp (ADMM on the sparse QP) or daqp (dual active set on the QP condensed
+  # once per plant, crane_core/qp_condensed.py). daqp, because its worst periods are short:
+  # ./crane bench per period, median / p99 / max ms on a loaded 2-core machine, true state:
+  # osqp 0.73 / 10.9 / 25.0, daqp 0.51 / 1.5 / 22.8 (one outlier; next worst 4.9); sensors:
+  # osqp 0.86 / 18.2 / 56.4, daqp 0.51 / 1.06 / 4.7. J agrees within 2e-4; DAQP, exact,
+  # softens a few end-game periods by at most a tenth of a tolerance (terminal still met).
+  solver: daqp
   # Penalty on changes of the acceleration between moves, added to J [per (m/s^2)^2]. The
   # optimum of (27) alone chatters between moves that cost the same; this makes the commands
   # ones a drive can follow. At 0.01 it changes J by well under 1 % (./crane reproduce

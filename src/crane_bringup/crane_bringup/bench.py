@@ -1,8 +1,9 @@
-"""Solve-time benchmark of the MPC: OSQP in the loop; DAQP and Clarabel on the same QPs.
+"""Solve-time benchmark of the MPC: OSQP and DAQP each in the loop; Clarabel on the same QPs.
 
-DAQP solves the QPs of each run in order, condensed, each warm-started from the active set of
-the one before. The bound on a period's iterations (``mpc.period_iterations``) is measured
-by how many periods reach it and by J against a run with a generous bound.
+Each of the MPC's solvers (``mpc.solver``) runs every case in the loop; DAQP's time counts
+its condensing. Clarabel solves the QPs of the configured solver's run. The bound on a
+period's iterations (``mpc.period_iterations``) is measured by how many periods reach it
+and by J against a run with a generous bound.
 """
 
 from dataclasses import replace
@@ -13,17 +14,15 @@ import clarabel
 import numpy as np
 from scipy import sparse
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, MPC_SOLVERS
 from crane_core.metrics import compute_metrics
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import RecordedQp, solve_passing_interrupts, SOLVED
-from crane_core.qp_condensed import DaqpSolver
 from crane_core.simulation import simulate
 
 SCENARIOS = ('nominal', 'random', 'impulse', 'sine', 'rope_change', 'mass_change')
 ALPHAS = (1.0, 0.0, 0.01)
-SOLVERS = ('osqp', 'daqp', 'clarabel')
-DAQP_ITERATIONS = 1000        # DAQP's own default limit per QP
+SOLVERS = (*MPC_SOLVERS, 'clarabel')
 GENEROUS_BOUND = 100          # times mpc.period_iterations: a bound that never binds
 
 
@@ -69,55 +68,49 @@ def bound_cost(config: CraneConfig, alpha: float, bounded_j: float) -> dict:
 
 
 def run(load: Callable[[str], CraneConfig], scenarios=SCENARIOS, alphas=ALPHAS) -> dict:
-    """Run the MPC on every scenario and alpha; time OSQP per period, DAQP and Clarabel per QP."""
+    """Run the MPC on every scenario and alpha with each solver; Clarabel on the QPs."""
     times = {name: [] for name in SOLVERS}
-    condensing = []
     iterations, not_solved, softened, bound_reached = [], 0, 0, 0
-    gaps = {'clarabel': [], 'daqp': []}
-    failures = {'clarabel': [0, 0], 'daqp': [0, 0]}    # not solved, of which OSQP solved
+    gaps, failures = [], [0, 0]    # Clarabel: not solved, of which the MPC's solver solved
     per_case = []
+    configured = load(scenarios[0]).mpc.solver
     for scenario in scenarios:
         for alpha in alphas:
             first = {name: len(values) for name, values in times.items()}
             config = load(scenario)
+            for solver in MPC_SOLVERS:
+                if solver != configured:
+                    other = replace(config, mpc=replace(config.mpc, solver=solver))
+                    times[solver] += [r.solve_time_s
+                                      for r in closed_loop(other, alpha, record=False)[1]]
             mpc, periods, j = closed_loop(config, alpha, record=True)
-            times['osqp'] += [r.solve_time_s for r in periods]
+            times[configured] += [r.solve_time_s for r in periods]
             iterations += [r.iterations for r in periods]
             not_solved += sum(r.status not in SOLVED for r in periods)
             softened += sum(r.softened for r in periods)
             case_bound = sum(r.bound_reached for r in periods)
             bound_reached += case_bound
-            eliminable = np.zeros(mpc.qp.layout.size, dtype=bool)
-            eliminable[mpc.qp.layout.x.ravel()] = True
-            daqp = DaqpSolver(eliminable, config.mpc.tolerance)
             for qp in mpc.qp.qp_log:
                 objective, status, seconds = clarabel_solve(qp)
                 times['clarabel'].append(seconds)
-                compare(gaps['clarabel'], failures['clarabel'], qp, objective,
-                        status == 'Solved')
-                result = daqp.solve(qp.p_upper, qp.q, qp.a, qp.low, qp.high, DAQP_ITERATIONS)
-                times['daqp'].append(result.solver_seconds)
-                condensing.append(result.seconds - result.solver_seconds)
-                compare(gaps['daqp'], failures['daqp'], qp, result.objective,
-                        result.status == 'solved')
+                compare(gaps, failures, qp, objective, status == 'Solved')
             per_case.append({'scenario': scenario, 'alpha': alpha,
                              **{name: distribution(values[first[name]:])
                                 for name, values in times.items()},
-                             'iterations_max': int(np.max(iterations[first['osqp']:])),
+                             'iterations_max': int(np.max(iterations[first[configured]:])),
                              'bound_reached': case_bound, **bound_cost(config, alpha, j)})
     return {
-        'periods': len(times['osqp']),
+        'solver': configured,
+        'periods': len(times[configured]),
         'qps': len(times['clarabel']),
         'period_iterations': load(scenarios[0]).mpc.period_iterations,
-        'osqp': {**distribution(times['osqp']), 'iterations_median': float(np.median(iterations)),
+        **{name: distribution(times[name]) for name in MPC_SOLVERS},
+        'loop': {'iterations_median': float(np.median(iterations)),
                  'iterations_max': int(np.max(iterations)), 'periods_not_solved': not_solved,
                  'periods_softened': softened, 'periods_bound_reached': bound_reached},
-        'daqp': {**distribution(times['daqp']), 'condensing': distribution(condensing),
-                 'qps_not_solved': failures['daqp'][0],
-                 'qps_not_solved_but_osqp_solved': failures['daqp'][1]},
-        'clarabel': {**distribution(times['clarabel']), 'qps_not_solved': failures['clarabel'][0],
-                     'qps_not_solved_but_osqp_solved': failures['clarabel'][1]},
-        'objective_gap': {name: gap_summary(values) for name, values in gaps.items()},
+        'clarabel': {**distribution(times['clarabel']), 'qps_not_solved': failures[0],
+                     'qps_not_solved_but_solved': failures[1]},
+        'objective_gap': gap_summary(gaps),
         'per_case': per_case,
         'terminal_map_condition': terminal_map_conditioning(load('nominal')),
         'scaling_effect': scaling_effect(load('nominal')),
@@ -125,7 +118,7 @@ def run(load: Callable[[str], CraneConfig], scenarios=SCENARIOS, alphas=ALPHAS) 
 
 
 def compare(gaps: list, failures: list, qp: RecordedQp, objective: float, solved: bool):
-    """Add the relative objective gap to OSQP's, or count a QP the other solver did not solve."""
+    """Add the relative objective gap to the MPC solver's, or count a QP Clarabel did not solve."""
     if not solved:
         failures[0] += 1
         failures[1] += qp.status in SOLVED
@@ -140,10 +133,11 @@ def gap_summary(gaps: list[float]) -> dict:
 
 
 def format_report(result: dict) -> str:
-    osqp = result['osqp']
+    osqp, loop, configured = result['osqp'], result['loop'], result['solver']
     lines = [f'{result["periods"]} control periods ({result["qps"]} QPs) over '
-             f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period (OSQP, in the '
-             f'loop) and per QP (DAQP and Clarabel, the same QPs; DAQP: its set-up and solve):',
+             f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period of each MPC solver '
+             f'in the loop (DAQP: with its condensing), Clarabel per QP of the {configured} '
+             f'runs (mpc.solver: {configured}):',
              f'  {"solver":<9} {"median ms":>10} {"p99 ms":>10} {"max ms":>10}'
              f'   {"ratio to OSQP (median, p99, max)":>34}']
     for name in SOLVERS:
@@ -152,29 +146,24 @@ def format_report(result: dict) -> str:
                      f'{numbers["max_ms"]:>10.3f}   ' + ' '.join(
                          f'{numbers[key] / osqp[key]:>10.2f}'
                          for key in ('median_ms', 'p99_ms', 'max_ms')))
-    condensing = result['daqp']['condensing']
-    lines += [f'DAQP: condensing (numpy/scipy, per QP, not in its times above): median '
-              f'{condensing["median_ms"]:.3f} ms, p99 {condensing["p99_ms"]:.3f}, '
-              f'max {condensing["max_ms"]:.3f}',
-              f'OSQP iterations per period: median {osqp["iterations_median"]:.0f}, '
-              f'max {osqp["iterations_max"]}; periods not solved: {osqp["periods_not_solved"]}, '
-              f'softened: {osqp["periods_softened"]}, reached the bound of '
-              f'{result["period_iterations"]} iterations: {osqp["periods_bound_reached"]}']
-    for name in ('daqp', 'clarabel'):
-        gap = result['objective_gap'][name]
-        lines += [f'objective, OSQP against {name}: median relative gap {gap["median"]:.1e}, '
-                  f'max {gap["max"]:.1e}, QPs over 1e-3: {gap["qps_over_1e-3"]}; QPs {name} did '
-                  f'not solve: {result[name]["qps_not_solved"]}, of which OSQP solved '
-                  f'{result[name]["qps_not_solved_but_osqp_solved"]} (hard tries, to its '
-                  f'looser tolerance, repeated soft)']
+    gap = result['objective_gap']
+    lines += [f'{configured} iterations per period: median {loop["iterations_median"]:.0f}, '
+              f'max {loop["iterations_max"]}; periods not solved: {loop["periods_not_solved"]}, '
+              f'softened: {loop["periods_softened"]}, reached the bound of '
+              f'{result["period_iterations"]} iterations: {loop["periods_bound_reached"]}',
+              f'objective, {configured} against clarabel: median relative gap '
+              f'{gap["median"]:.1e}, max {gap["max"]:.1e}, QPs over 1e-3: '
+              f'{gap["qps_over_1e-3"]}; QPs clarabel did not solve: '
+              f'{result["clarabel"]["qps_not_solved"]}, of which {configured} solved '
+              f'{result["clarabel"]["qps_not_solved_but_solved"]}']
     lines.append('formulation: condition number of the map from the last N moves to x(K): '
                  + ', '.join(f'N = {n}: {c:.3g}' for n, c in result['terminal_map_condition']
                              .items()))
     lines.append('OSQP iterations, cold, first QP of the nominal move: ' + ', '.join(
         f'{name}: {iterations} ({status})' for name, (iterations, status)
         in result['scaling_effect'].items()))
-    lines += ['per case: median / max ms of each solver; OSQP iterations; the bound: periods '
-              'that reached it, J with it and with a generous one',
+    lines += [f'per case: median / max ms of each solver; {configured} iterations; the bound: '
+              'periods that reached it, J with it and with a generous one',
               f'  {"scenario":<12} {"alpha":>5} {"osqp":>13} {"daqp":>13} {"clarabel":>13} '
               f'{"max iter":>8} {"bound hit":>9} {"J":>8} {"J generous":>10} {"cost":>8}']
     for case in result['per_case']:
@@ -202,7 +191,7 @@ def terminal_map_conditioning(config: CraneConfig, moves_left=(4, 6, 8, 20)) -> 
 def scaling_effect(config: CraneConfig, tolerances=(1e-5, 1e-7)) -> dict:
     """OSQP iterations, cold, on the first QP of the nominal move: as posed, and unscaled."""
     import osqp
-    mpc = EnergySwingMpc(config)
+    mpc = EnergySwingMpc(replace(config, mpc=replace(config.mpc, solver='osqp')))
     mpc.record_qps = True
     mpc.start((0.0, 0.0, 0.0, 0.0))
     qp, problem = mpc.qp.qp_log[0], mpc.qp

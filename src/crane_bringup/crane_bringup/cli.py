@@ -111,8 +111,9 @@ def run_batch(args: argparse.Namespace) -> int:
         summary = solver_summary(controller.reports)
         (out / 'solver.json').write_text(json.dumps(summary, indent=2) + '\n')
         written.append(out / 'solver.json')
-        print(f'OSQP per period: median {summary["median_solve_ms"]:.3f} ms, max '
-              f'{summary["max_solve_ms"]:.3f} ms, {len(summary["softened_periods"])} softened')
+        print(f'{config.mpc.solver.upper()} per period: median '
+              f'{summary["median_solve_ms"]:.3f} ms, max {summary["max_solve_ms"]:.3f} ms, '
+              f'{len(summary["softened_periods"])} softened')
     print('wrote ' + ', '.join(str(path) for path in written))
     if trajectory.stop_reason is not None:
         print(f'crane: the move was stopped: {trajectory.stop_reason}', file=sys.stderr)

@@ -270,8 +270,8 @@ def test_bench_compares_osqp_with_daqp_and_the_reference_solver():
     for solver in ('osqp', 'daqp', 'clarabel'):
         numbers = result[solver]
         assert 0 < numbers['median_ms'] <= numbers['p99_ms'] <= numbers['max_ms']
-    for solver in ('daqp', 'clarabel'):
-        assert result['objective_gap'][solver]['qps_over_1e-3'] == 0, solver
+    assert result['solver'] == 'daqp'                   # the default: in the loop, recorded
+    assert result['objective_gap']['qps_over_1e-3'] == 0
     case = result['per_case'][0]
     # the nominal move never needs the bound: J with it is J with a generous one
     assert case['bound_reached'] == 0 and case['J'] == case['J_generous']

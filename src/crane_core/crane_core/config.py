@@ -166,11 +166,16 @@ class EstimatorConfig:
     initial_std: float = _check(_positive)
 
 
+MPC_SOLVERS = ('osqp', 'daqp')
+
+
 @dataclass(frozen=True)
 class MpcConfig:
     """Weights and solver settings of the MPC (Sec. 4) and of the open-loop plan."""
 
     alpha: float = _check(lambda v: None if 0.0 <= v <= 1.0 else 'must be in [0, 1]')
+    solver: str = _check(
+        lambda v: None if v in MPC_SOLVERS else f'must be one of {MPC_SOLVERS}', str)
     accel_change_weight: float = _check(_non_negative)
     terminal_penalty: float = _check(_positive)
     constraint_penalty: float = _check(_positive)

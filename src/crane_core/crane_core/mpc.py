@@ -169,7 +169,7 @@ class EnergySwingMpc(Controller):
             raise InfeasibleTaskError(
                 f'no plan moves the crane to p_d = {cfg.task.p_d} m in task.T = {cfg.task.T} s '
                 f'with the swing within limits.theta_max = {limits.theta_max} rad '
-                f'(OSQP: {result.status})')
+                f'({cfg.mpc.solver}: {result.status})')
         self._last = result.z
         self._set_plan(0)
         self.planned_energy_J = self.predicted_energy()

@@ -1,4 +1,4 @@
-"""The QP of the MPC in sparse form over the whole move, and its OSQP solver.
+"""The QP of the MPC in sparse form over the whole move, and its solvers (OSQP or DAQP).
 
 Variables z: all states x(0..K) = [p - p_d, v, theta, omega] and moves a(1..K) of the move,
 the epigraph s >= |theta(i)| of (26), terminal-miss slacks t (one per terminal condition)
@@ -6,7 +6,10 @@ and slacks sigma_v, sigma_theta of the speed and swing bounds. The dynamics (14)
 as equality rows. At instant k the past is pinned by bounds (past moves to what was
 applied, x(k) to the measurement, past dynamics rows released), so the matrices keep their
 shape while the horizon shrinks: each period updates q, l, u and the values of P on the
-speeds, and warm-starts OSQP.
+speeds, and warm-starts OSQP. With ``mpc.solver: daqp`` the same QP, in the same units, is
+condensed (``qp_condensed``) and solved by DAQP, warm-started from the last active set;
+DAQP solves exactly (no tolerance band), so the OSQP-specific end-game settings below do not
+apply to it, and a hard try it finds infeasible goes soft.
 
 Numerics, each measured (``./crane bench`` prints the outcome):
 
@@ -49,6 +52,7 @@ from scipy import sparse
 
 from crane_core.config import CraneConfig, PlantParams
 from crane_core.linear_model import discretize
+from crane_core.qp_condensed import CondensedHorizon, DaqpSolver
 
 SOLVED = ('solved', 'solved inaccurate')
 TERMINAL_CONDITIONS = 4
@@ -93,7 +97,7 @@ class RecordedQp:
 
 @dataclass(frozen=True)
 class Solution:
-    """An OSQP result in the problem's own units."""
+    """A solver's result in the problem's own units (time: condensing included for DAQP)."""
 
     z: np.ndarray | None
     status: str
@@ -145,7 +149,7 @@ def mechanical_energy_form(config: CraneConfig) -> np.ndarray:
 
 
 class ShrinkingHorizonQp:
-    """The fixed-structure QP of one move and the OSQP workspace that solves it."""
+    """The fixed-structure QP of one move and the OSQP or DAQP workspace that solves it."""
 
     def __init__(self, config: CraneConfig, alpha: float, speed_range: tuple[float, float]):
         self.config = config
@@ -186,6 +190,10 @@ class ShrinkingHorizonQp:
         self._q_base[lay.s] = max(1.0 - alpha, MIN_SWING_WEIGHT)
         self._q_base[lay.miss] = config.mpc.terminal_penalty
         self._q_base[[lay.sigma_v, lay.sigma_theta]] = config.mpc.constraint_penalty
+        self._solver = self._daqp = None
+        if config.mpc.solver == 'daqp':
+            self._daqp = DaqpSolver(self.condensed_horizon(), config.mpc.tolerance)
+            return
         self._solver = osqp.OSQP()
         n_rows = self._a.shape[0]
         scaled_p = p_upper.copy()
@@ -197,6 +205,12 @@ class ShrinkingHorizonQp:
                            eps_abs=config.mpc.tolerance, eps_rel=config.mpc.tolerance,
                            max_iter=config.mpc.max_iterations, polishing=False,
                            polish_refine_iter=10, warm_starting=True, verbose=False)
+
+    def condensed_horizon(self) -> CondensedHorizon:
+        """Condense the scaled QP (P's values without the per-period dissipation) for DAQP."""
+        reference = self._p_pattern.copy()
+        reference.data = self._p_base * self._p_scale
+        return CondensedHorizon(self._a, reference, self.layout.x, self.dynamics_rows)
 
     @property
     def variable_scale(self) -> np.ndarray:
@@ -224,7 +238,8 @@ class ShrinkingHorizonQp:
         """Plan with new plant parameters from now on (a measured rope length or mass).
 
         The dynamics rows (G, H of the rope length) and E_mech (masses, length) change values,
-        not shape: OSQP takes them as an update, without a new set-up.
+        not shape: OSQP takes them as an update, without a new set-up; DAQP's condensing is
+        done again (its active set carries over).
         """
         self.config = replace(self.config, plant=plant)
         a_new = self._scaled(self._constraints(self._state_units)[0])
@@ -233,7 +248,10 @@ class ShrinkingHorizonQp:
                 and np.array_equal(p_new.indices, self._p_pattern.indices)):
             raise ValueError('new plant parameters changed the structure of the QP')
         self._a, self._p_base = a_new, self._base_values(p_new)
-        self._solver.update(Ax=a_new.data)
+        if self._daqp is not None:
+            self._daqp.horizon = self.condensed_horizon()
+        else:
+            self._solver.update(Ax=a_new.data)
 
     def _constraints(self, state_units: np.ndarray) -> tuple[sparse.csc_matrix, np.ndarray]:
         """Build A (unscaled) and return it with the unit of each row."""
@@ -348,7 +366,7 @@ class ShrinkingHorizonQp:
     def solve(self, k: int, state: np.ndarray, applied: np.ndarray, p_data: np.ndarray,
               q: np.ndarray, warm: np.ndarray | None, soft: bool,
               iteration_bound: int) -> Solution:
-        """Solve the period's QP with at most ``iteration_bound`` OSQP iterations."""
+        """Solve the period's QP with at most ``iteration_bound`` solver iterations."""
         moves_left = self.moves - k
         if soft and moves_left <= TERMINAL_CONDITIONS:
             # No more moves than terminal conditions: least squares on the misses (see the
@@ -359,7 +377,31 @@ class ShrinkingHorizonQp:
             q[self.layout.miss] = 0.0
         low, high = self.bounds(k, state, applied, soft)
         low, high = low * self._row_scale, high * self._row_scale
-        self._solver.update(Px=p_data * self._p_scale, q=q * self._scale, l=low, u=high)
+        p_scaled, q_scaled = p_data * self._p_scale, q * self._scale
+        if self._daqp is not None:
+            result = self._daqp.solve(k, p_scaled, q_scaled, low, high,
+                                      min(self.config.mpc.max_iterations, iteration_bound))
+            z, status, iterations, seconds = (result.z, result.status, result.iterations,
+                                              result.seconds)
+            objective = np.inf if z is None else _objective(self._p_pattern, p_scaled,
+                                                            q_scaled, z)
+        else:
+            z, status, iterations, seconds, objective = self._solve_osqp(
+                moves_left, p_scaled, q_scaled, low, high, warm, soft, iteration_bound)
+        if self.qp_log is not None:
+            p_upper = self._p_pattern.copy()
+            p_upper.data = p_scaled
+            self.qp_log.append(RecordedQp(p_upper, q_scaled, self._a, low, high, objective,
+                                          status))
+        z = None if z is None or not np.all(np.isfinite(z)) else z * self._scale
+        opened = z is not None and soft and bool(np.any(
+            z[self.layout.slacks] > 1e-3 * self._scale[self.layout.slacks]))
+        return Solution(z, status, iterations, seconds, opened)
+
+    def _solve_osqp(self, moves_left: int, p_scaled, q_scaled, low, high, warm, soft: bool,
+                    iteration_bound: int):
+        """Run OSQP on the scaled QP; return its z (scaled), status, iterations, time, J."""
+        self._solver.update(Px=p_scaled, q=q_scaled, l=low, u=high)
         tolerance = self.config.mpc.tolerance
         max_iter = self.config.mpc.max_iterations
         if not soft and moves_left < TERMINAL_CONDITIONS:
@@ -377,14 +419,12 @@ class ShrinkingHorizonQp:
             self._solver.warm_start(x=warm / self._scale)
         result = solve_passing_interrupts(self._solver)
         info = result.info
-        if self.qp_log is not None:
-            p_upper = self._p_pattern.copy()
-            p_upper.data = p_data * self._p_scale
-            self.qp_log.append(RecordedQp(p_upper, q * self._scale, self._a, low, high,
-                                          info.obj_val, info.status))
-        z = None
-        if result.x is not None and np.all(np.isfinite(result.x)):
-            z = result.x * self._scale
-        opened = z is not None and soft and bool(np.any(
-            z[self.layout.slacks] > 1e-3 * self._scale[self.layout.slacks]))
-        return Solution(z, info.status, info.iter, info.solve_time + info.polish_time, opened)
+        return (result.x, info.status, info.iter, info.solve_time + info.polish_time,
+                info.obj_val)
+
+
+def _objective(p_upper: sparse.csc_matrix, p_data: np.ndarray, q: np.ndarray,
+               z: np.ndarray) -> float:
+    """Return z'Pz/2 + q'z for P given by its upper triangle's pattern and values."""
+    upper = sparse.csc_matrix((p_data, p_upper.indices, p_upper.indptr), shape=p_upper.shape)
+    return float(z @ (upper @ z) - 0.5 * z @ (upper.diagonal() * z) + q @ z)

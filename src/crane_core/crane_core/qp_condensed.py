@@ -1,11 +1,15 @@
 """The MPC's QP in condensed form, solved by DAQP (a dual active-set method on dense data).
 
-``condense`` eliminates the states from any QP posed as ``ShrinkingHorizonQp`` poses it
-(min z'Pz/2 + q'z, low <= A z <= high): variables fixed by single-variable equality rows
-(the past, the measurement, closed slacks) are substituted, and the states left are solved
-for through the equality rows that hold them (the dynamics (14)). What remains are the free
-moves a(k+1..K), the epigraph s and the open slacks, with the objective and every other row
-of the sparse QP carried over, whatever they hold.
+``CondensedHorizon`` eliminates the states of ``ShrinkingHorizonQp`` once per plant: the
+dynamics rows (14) give every state as a linear map of the state x(k) a period starts from
+and of the other variables (moves, epigraph s, slacks), Phi and Gamma of the prediction
+(17)-(24) over the whole horizon. A move a(j) acts on x(j..K) the same way at every period
+k < j, so the map is computed once, and A and P are multiplied by it once. A period then
+only slices: its free variables, those that no single-variable row pins, are a contiguous
+block of columns, its rows are the rows of A that still hold a free variable, and the
+objective's values that change per period (the dissipation on the speeds, (25)) enter as a
+low-rank correction. Whatever rows or objective terms the sparse QP holds are carried over.
+Rows on one free variable become DAQP's simple bounds (the move box (28), the slacks).
 """
 
 from dataclasses import dataclass
@@ -14,31 +18,32 @@ import time as clock
 import daqp
 import numpy as np
 from scipy import sparse
-from scipy.sparse.linalg import splu
+from scipy.linalg import solve_triangular
 
 DAQP_INF = 1e30
 ACTIVE, LOWER, IMMUTABLE = 1, 2, 4        # DAQP's constraint sense bits
-# DAQP needs H positive definite; s and the speed and swing slacks carry a linear cost only.
-# In the QP's scaled units (moves ~ 0.1, s ~ 1) this curvature changes the objective by
-# well under 1e-8.
-REGULARIZATION = 1e-9
+# DAQP needs H positive definite; s and the slacks carry a linear cost only. In the QP's
+# scaled units (s ~ 1, moves ~ 0.1) this curvature changes J by under 1e-5 relative; at
+# 1e-9 instead, H's condition number made DAQP cycle on a few QPs at alpha = 0.01 and take
+# 5x longer (``./crane bench``).
+REGULARIZATION = 1e-6
 ZERO = 1e-13                               # coefficients below this (relative) are absent
-STATUS = {1: 'solved', 2: 'solved', -1: 'primal infeasible',
+FEASIBILITY = 1e-9                         # rows without free variables, in row units
+STATUS = {1: 'solved', 2: 'solved', -1: 'primal infeasible', -2: 'cycling',
           -4: 'maximum iterations reached'}
 
 
 @dataclass(frozen=True)
 class CondensedQp:
-    """min y'Hy/2 + f'y + constant, bounds on y and low <= C y <= high; z = offset + basis y.
+    """min y'Hy/2 + f'y, bounds on y and lower <= C y <= upper; z = offset + basis y.
 
-    ``bound_keys``/``row_keys`` name each DAQP constraint by what it came from (a variable
-    of z for a simple bound, -1 - its index; a row of A otherwise), so that an active set
+    ``keys`` name each DAQP constraint by what it came from (a column of the condensing
+    map for a simple bound, -1 - its index; a row of A otherwise), so that an active set
     carries over to the next period's QP.
     """
 
     h: np.ndarray
     f: np.ndarray
-    constant: float
     c: np.ndarray
     upper: np.ndarray          # simple bounds first, then the rows of C (DAQP's layout)
     lower: np.ndarray
@@ -46,91 +51,131 @@ class CondensedQp:
     keys: np.ndarray
     offset: np.ndarray
     basis: np.ndarray
-    feasible: bool             # False when a row of fixed variables only is violated
+    feasible: bool             # False when a row without free variables is violated
 
     def expand(self, y: np.ndarray) -> np.ndarray:
         """Return z of the sparse QP for the condensed variables y."""
         return self.offset + self.basis @ y
 
 
-def _row_counts(a: sparse.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
-    nonzero = a.copy()
-    nonzero.data = (np.abs(nonzero.data) > 0.0).astype(float)
-    return np.asarray(nonzero.sum(axis=1)).ravel(), nonzero
+class CondensedHorizon:
+    """The map from (x(k), other variables) to z, and A and P through it, for one plant.
 
+    ``a`` and ``p_upper`` are the sparse QP's (P's values: those that do not change per
+    period), ``states[i]`` the columns of x(i), ``dynamics_rows[i - 1]`` the rows of (14)
+    that give x(i). At period k the rows of stages i > k hold.
+    """
 
-def condense(p_upper: sparse.csc_matrix, q: np.ndarray, a: sparse.csc_matrix,
-             low: np.ndarray, high: np.ndarray, eliminable: np.ndarray,
-             tolerance: float = 1e-9) -> CondensedQp:
-    """Condense the QP; ``eliminable`` marks the variables that may be solved for (states)."""
-    n = a.shape[1]
-    a_csr = a.tocsr()
-    counts, nonzero = _row_counts(a_csr)
-    equal = (low == high) & np.isfinite(low)
-    pins = np.flatnonzero(equal & (counts == 1))
-    fixed = np.zeros(n, dtype=bool)
-    offset = np.zeros(n)
-    pin_rows = a_csr[pins]
-    pinned = pin_rows.indices[np.abs(pin_rows.data) > 0.0]
-    fixed[pinned] = True
-    offset[pinned] = low[pins] / pin_rows.data[np.abs(pin_rows.data) > 0.0]
-    dependent = eliminable & ~fixed
-    free = np.flatnonzero(~fixed & ~dependent)
-    linking = equal & (counts > 1)
-    touches = np.asarray(nonzero[:, np.flatnonzero(dependent)].sum(axis=1)).ravel() > 0
-    solved_by = np.flatnonzero(linking & touches)
-    if len(solved_by) != dependent.sum():
-        raise ValueError(f'{len(solved_by)} equality rows cannot eliminate '
-                         f'{int(dependent.sum())} states')
-    basis = np.zeros((n, len(free)))
-    basis[free, np.arange(len(free))] = 1.0
-    if len(solved_by):
-        rows = a_csr[solved_by]
-        columns = np.flatnonzero(dependent)
-        lu = splu(rows[:, columns].tocsc())
-        rhs = low[solved_by] - rows[:, np.flatnonzero(fixed)] @ offset[fixed]
-        solution = lu.solve(np.column_stack([rhs, -(rows[:, free].toarray())]))
-        offset[columns] = solution[:, 0]
-        basis[columns] = solution[:, 1:]
-    # objective: z'Pz/2 + q'z with z = offset + basis y
-    p_full = (p_upper + sparse.triu(p_upper, k=1).T).tocsr()
-    p_basis = p_full @ basis
-    h = basis.T @ p_basis
-    h[np.diag_indices_from(h)] += REGULARIZATION
-    p_offset = p_full @ offset
-    f = basis.T @ (p_offset + q)
-    constant = float(0.5 * offset @ p_offset + q @ offset)
-    # the other rows: constant ones are checked, single-variable ones are simple bounds
-    other = np.flatnonzero(~np.isin(np.arange(len(low)), np.concatenate([pins, solved_by]))
-                           & (np.isfinite(low) | np.isfinite(high)))
-    c_all = np.asarray(a_csr[other] @ basis)
-    shift = a_csr[other] @ offset
-    c_low, c_high = low[other] - shift, high[other] - shift
-    scale = np.max(np.abs(c_all), initial=0.0)
-    present = np.abs(c_all) > ZERO * scale
-    c_all[~present] = 0.0
-    per_row = present.sum(axis=1)
-    empty = per_row == 0
-    feasible = bool(np.all(c_low[empty] <= tolerance) and np.all(c_high[empty] >= -tolerance))
-    bound_upper = np.full(len(free), DAQP_INF)
-    bound_lower = np.full(len(free), -DAQP_INF)
-    single = np.flatnonzero(per_row == 1)
-    variable = np.argmax(present[single], axis=1)
-    coefficient = c_all[single, variable]
-    side_a, side_b = c_high[single] / coefficient, c_low[single] / coefficient
-    upper = np.where(coefficient > 0.0, side_a, side_b)
-    lower = np.where(coefficient > 0.0, side_b, side_a)
-    np.minimum.at(bound_upper, variable, np.minimum(upper, DAQP_INF))
-    np.maximum.at(bound_lower, variable, np.maximum(lower, -DAQP_INF))
-    general = np.flatnonzero(per_row > 1)
-    sense = np.zeros(len(free) + len(general), dtype=np.int32)
-    sense[len(free):][c_low[general] == c_high[general]] = ACTIVE | IMMUTABLE
-    return CondensedQp(
-        h=h, f=f, constant=constant, c=np.ascontiguousarray(c_all[general]),
-        upper=np.concatenate([bound_upper, np.minimum(c_high[general], DAQP_INF)]),
-        lower=np.concatenate([bound_lower, np.maximum(c_low[general], -DAQP_INF)]),
-        sense=sense, keys=np.concatenate([-1 - free, other[general]]),
-        offset=offset, basis=basis, feasible=feasible)
+    def __init__(self, a: sparse.csc_matrix, p_upper: sparse.csc_matrix, states: np.ndarray,
+                 dynamics_rows: np.ndarray):
+        n = a.shape[1]
+        moves = states.shape[0] - 1
+        is_state = np.zeros(n, dtype=bool)
+        is_state[states.ravel()] = True
+        self.states = states
+        self.others = others = np.flatnonzero(~is_state)
+        n_x, n_o = 4 * (moves + 1), len(others)
+        dynamics = a[dynamics_rows.ravel()].toarray()
+        later = states[1:].ravel()
+        coupling = dynamics[:, later]
+        if np.any(np.triu(coupling, 1)):
+            raise ValueError('the dynamics rows do not give the states stage by stage')
+        # right-hand sides: the other variables, and x(k) entering the rows of stage k + 1
+        rhs = np.zeros((4 * moves, n_o + 4 * moves))
+        rhs[:, :n_o] = -dynamics[:, others]
+        for k in range(moves):
+            rhs[4 * k:4 * k + 4, n_o + 4 * k:n_o + 4 * k + 4] = -dynamics[4 * k:4 * k + 4,
+                                                                          states[k]]
+        response = solve_triangular(coupling, rhs, lower=True)
+        # columns: x(k) for each k (Phi), the others through the dynamics (Gamma), and the
+        # others alone (a past move, whose dynamics rows no longer hold)
+        basis = np.zeros((n, n_x + 2 * n_o))
+        basis[states.ravel(), np.arange(n_x)] = 1.0
+        basis[np.ix_(later, np.arange(4 * moves))] += response[:, n_o:]
+        basis[later, n_x:n_x + n_o] = response[:, :n_o]
+        basis[others, n_x + np.arange(n_o)] = 1.0
+        basis[others, n_x + n_o + np.arange(n_o)] = 1.0
+        touching = dynamics[:, others] != 0.0
+        stage = np.where(touching.any(axis=0), np.argmax(touching, axis=0) // 4 + 1, 0)
+        self._stage = stage                  # the stage each other variable enters, 0: none
+        self._through = n_x + np.arange(n_o)
+        self._alone = np.where(stage > 0, n_x + n_o + np.arange(n_o), self._through)
+        self.basis = basis
+        self._a = a.tocsr()
+        ab = np.asarray(self._a @ basis)
+        self._nonzero = np.abs(ab) > ZERO * np.max(np.abs(ab))
+        ab[~self._nonzero] = 0.0
+        self._ab = ab
+        tail = np.cumsum(self._nonzero[:, ::-1], axis=1)[:, ::-1]   # nonzeros from column j on
+        self._tail = np.hstack([tail, np.zeros((len(tail), 1), dtype=tail.dtype)])
+        counts = np.diff(self._a.indptr)
+        self._single_rows = np.flatnonzero(counts == 1)
+        self._single_var = self._a.indices[self._a.indptr[self._single_rows]]
+        self._single_coef = self._a.data[self._a.indptr[self._single_rows]]
+        self._p_rows = p_upper.indices
+        self._p_columns = np.repeat(np.arange(n), np.diff(p_upper.indptr))
+        self._p_reference = p_upper.data.copy()
+        full = (p_upper + sparse.triu(p_upper, k=1).T).tocsr()
+        touched = np.unique(full.indices)
+        self._gram = basis[touched].T @ (full[touched][:, touched] @ basis[touched])
+
+    def condense(self, k: int, p_data: np.ndarray, q: np.ndarray, low: np.ndarray,
+                 high: np.ndarray) -> CondensedQp:
+        """Condense period k's QP: P's values ``p_data`` (its pattern), q, and row bounds."""
+        values = np.full(self.basis.shape[0], np.nan)
+        pin_low = low[self._single_rows]
+        pinned = (pin_low == high[self._single_rows]) & np.isfinite(pin_low)
+        values[self._single_var[pinned]] = pin_low[pinned] / self._single_coef[pinned]
+        other_fixed = ~np.isnan(values[self.others])
+        column = np.where(self._stage > k, self._through, self._alone)
+        free = column[~other_fixed]
+        contiguous = len(free) > 0 and free[-1] - free[0] + 1 == len(free)
+        if not contiguous:
+            raise ValueError(f'the free variables of period {k} are not one block of columns')
+        free = slice(int(free[0]), int(free[-1]) + 1)
+        fixed = np.concatenate([4 * k + np.arange(4), column[other_fixed]])
+        fixed_values = np.concatenate([values[self.states[k]], values[self.others[other_fixed]]])
+        basis = self.basis[:, free]
+        offset = self.basis[:, fixed] @ fixed_values
+        h = self._gram[free, free].copy()
+        f = self._gram[free][:, fixed] @ fixed_values + q @ basis
+        # P's values that differ from the ones condensed once (the speeds' dissipation)
+        change = p_data - self._p_reference
+        entries = np.flatnonzero(change)
+        if len(entries):
+            rows, columns = self._p_rows[entries], self._p_columns[entries]
+            weights = change[entries] * np.where(rows == columns, 0.5, 1.0)
+            left, right = basis[rows], basis[columns]
+            correction = left.T @ (weights[:, None] * right)
+            h += correction + correction.T
+            f += left.T @ (weights * offset[columns]) + right.T @ (weights * offset[rows])
+        h[np.diag_indices_from(h)] += REGULARIZATION
+        per_row = self._tail[:, free.start] - self._tail[:, free.stop]
+        shift = self._a @ offset
+        low, high = low - shift, high - shift
+        empty = per_row == 0
+        feasible = bool(np.all(low[empty] <= FEASIBILITY) and np.all(high[empty] >= -FEASIBILITY))
+        bounded = np.isfinite(low) | np.isfinite(high)
+        ab = self._ab[:, free]
+        width = ab.shape[1]
+        bound_upper, bound_lower = np.full(width, DAQP_INF), np.full(width, -DAQP_INF)
+        single = np.flatnonzero((per_row == 1) & bounded)
+        variable = np.argmax(self._nonzero[single][:, free], axis=1)
+        coefficient = ab[single, variable]
+        side_a, side_b = high[single] / coefficient, low[single] / coefficient
+        np.minimum.at(bound_upper, variable,
+                      np.minimum(np.where(coefficient > 0.0, side_a, side_b), DAQP_INF))
+        np.maximum.at(bound_lower, variable,
+                      np.maximum(np.where(coefficient > 0.0, side_b, side_a), -DAQP_INF))
+        general = np.flatnonzero((per_row > 1) & bounded)
+        sense = np.zeros(width + len(general), dtype=np.int32)
+        sense[width:][low[general] == high[general]] = ACTIVE | IMMUTABLE
+        return CondensedQp(
+            h=h, f=f, c=ab[general],
+            upper=np.concatenate([bound_upper, np.minimum(high[general], DAQP_INF)]),
+            lower=np.concatenate([bound_lower, np.maximum(low[general], -DAQP_INF)]),
+            sense=sense, keys=np.concatenate([-1 - np.arange(free.start, free.stop), general]),
+            offset=offset, basis=basis, feasible=feasible)
 
 
 @dataclass(frozen=True)
@@ -142,53 +187,44 @@ class DaqpResult:
     iterations: int
     seconds: float             # condensing and DAQP
     solver_seconds: float      # DAQP's own set-up and solve
-    objective: float
 
 
 class DaqpSolver:
-    """Solves condensed QPs one after the other, each warm-started from the last active set."""
+    """Solves a horizon's QPs one after the other, each warm-started from the last active set."""
 
-    def __init__(self, eliminable: np.ndarray, primal_tolerance: float):
-        self.eliminable = eliminable
+    def __init__(self, horizon: CondensedHorizon, primal_tolerance: float):
+        self.horizon = horizon
         self.primal_tolerance = primal_tolerance
         self._active_keys = np.zeros(0, dtype=int)
         self._active_lower = np.zeros(0, dtype=bool)
 
-    def solve(self, p_upper, q, a, low, high, max_iter: int) -> DaqpResult:
+    def solve(self, k: int, p_data, q, low, high, max_iter: int) -> DaqpResult:
         """Condense and solve; the time counts condensing and DAQP's own set-up and solve."""
         started = clock.perf_counter()
-        qp = condense(p_upper, q, a, low, high, self.eliminable)
+        qp = self.horizon.condense(k, p_data, q, low, high)
         if not qp.feasible:
-            return DaqpResult(None, 'primal infeasible', 0, clock.perf_counter() - started,
-                              0.0, np.inf)
+            return DaqpResult(None, 'primal infeasible', 0, clock.perf_counter() - started, 0.0)
         sense = qp.sense.copy()
-        order = np.argsort(self._active_keys)
-        found = np.searchsorted(self._active_keys, qp.keys, sorter=order)
-        found = np.minimum(found, max(len(order) - 1, 0))
-        if len(order):
-            match = self._active_keys[order[found]] == qp.keys
-            at_lower = self._active_lower[order[found]]
-            bounded = np.where(at_lower, qp.lower > -DAQP_INF, qp.upper < DAQP_INF)
-            carried = match & bounded & (sense & IMMUTABLE == 0)
-            sense[carried] = ACTIVE | np.where(at_lower[carried], LOWER, 0)
-        x, fval, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, sense,
-                                             primal_tol=self.primal_tolerance,
-                                             iter_limit=max_iter)
+        active = np.isin(qp.keys, self._active_keys)
+        carried = active & (sense & IMMUTABLE == 0)
+        at_lower = np.isin(qp.keys, self._active_keys[self._active_lower])
+        sense[carried] = ACTIVE | np.where(at_lower[carried], LOWER, 0)
+        x, _, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, sense,
+                                          primal_tol=self.primal_tolerance, iter_limit=max_iter)
         iterations = int(info['iterations'])
         solver_seconds = info['setup_time'] + info['solve_time']
-        if exitflag == -6:       # the carried-over active set was dependent: start cold
-            x, fval, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower,
-                                                 qp.sense, primal_tol=self.primal_tolerance,
-                                                 iter_limit=max(max_iter - iterations, 1))
+        if exitflag == -6 and iterations < max_iter:    # a dependent carried-over set: cold
+            x, _, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, qp.sense,
+                                              primal_tol=self.primal_tolerance,
+                                              iter_limit=max_iter - iterations)
             iterations += int(info['iterations'])
             solver_seconds += info['setup_time'] + info['solve_time']
         seconds = clock.perf_counter() - started
         status = STATUS.get(exitflag, f'daqp exit flag {exitflag}')
         if exitflag not in (1, 2):
-            return DaqpResult(None, status, iterations, seconds, solver_seconds, np.inf)
+            return DaqpResult(None, status, iterations, seconds, solver_seconds)
         multipliers = np.asarray(info['lam'])
-        active = multipliers != 0.0
-        self._active_keys = qp.keys[active]
-        self._active_lower = multipliers[active] < 0.0
-        return DaqpResult(qp.expand(np.asarray(x)), status, iterations, seconds,
-                          solver_seconds, float(fval) + qp.constant)
+        nonzero = multipliers != 0.0
+        self._active_keys = qp.keys[nonzero]
+        self._active_lower = multipliers[nonzero] < 0.0
+        return DaqpResult(qp.expand(np.asarray(x)), status, iterations, seconds, solver_seconds)

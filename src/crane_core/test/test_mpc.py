@@ -1,3 +1,4 @@
+from dataclasses import replace
 import signal
 import types
 
@@ -5,7 +6,7 @@ import numpy as np
 import osqp
 import pytest
 
-from crane_core.config import load_config
+from crane_core.config import ConfigError, load_config
 from crane_core.controller import InfeasibleTaskError
 from crane_core.linear_model import prediction
 from crane_core.metrics import compute_metrics
@@ -102,7 +103,11 @@ def test_softening_happens_only_when_needed(load, nominal_runs):
         # sub-micrometre difference from the model can make them unmeetable
         assert all(k > config.control_moves - 4 for k in softened), alpha
         assert metrics['terminal_met'], alpha
-    assert not any(r.softened for r in nominal_runs[0.01][1].reports)
+    # OSQP's end-game tolerance accepts the hard box there; DAQP, exact, softens by a tenth
+    # of a tolerance at most in the last moves (above)
+    osqp_config = replace(nominal_runs[0.01][0], mpc=replace(nominal_runs[0.01][0].mpc,
+                                                             solver='osqp'))
+    assert not any(r.softened for r in run(osqp_config)[0].reports)
     # A push too late and too strong to absorb: 10 N for 0.2 s at 6.5 s (a 40 N one takes the
     # trolley past the supervisor's speed trip, which stops the move instead).
     config = load('disturbance.kind=impulse', 'disturbance.window_start=6.5',
@@ -177,7 +182,9 @@ def test_measured_rope_change_reaches_the_model(load):
     config = load('changes=[{time: 1.0, l: 1.0}]', 'mpc.alpha=1')
     mpc, _, metrics = run(config)
     assert mpc.config.plant.l == 1.0 and mpc.qp.config.plant.l == 1.0
-    assert metrics['terminal_met'] and not any(r.softened for r in mpc.reports)
+    assert metrics['terminal_met']
+    assert all(round(r.time / config.timing.t_c) > config.control_moves - 4
+               for r in mpc.reports if r.softened)
     # the hold after T uses the gain of the new rope: the payload stays at rest
     assert metrics['residual_swing_after_rad'] < 1e-3
 
@@ -223,9 +230,11 @@ class PlanKeeping(EnergySwingMpc):
         return super().command(time, state)
 
 
-def test_a_period_that_reaches_the_bound_applies_the_last_plan(load):
-    # 40 OSQP iterations a period: fewer than many periods of a disturbed move need
-    config = load('disturbance.kind=impulse', 'mpc.period_iterations=40')
+@pytest.mark.parametrize('solver, bound', [('osqp', 40), ('daqp', 2)])
+def test_a_period_that_reaches_the_bound_applies_the_last_plan(load, solver, bound):
+    # 40 OSQP (2 DAQP) iterations a period: fewer than many periods of a disturbed move need
+    config = load('disturbance.kind=impulse', f'mpc.period_iterations={bound}',
+                  f'mpc.solver={solver}')
     runs = []
     for _ in range(2):
         mpc = PlanKeeping(config)
@@ -235,7 +244,7 @@ def test_a_period_that_reaches_the_bound_applies_the_last_plan(load):
     assert reached and reached[0] >= 1               # never the start plan
     for n in reached:
         report = runs[0].reports[n]
-        assert report.status not in SOLVED and report.iterations <= 40
+        assert report.status not in SOLVED and report.iterations <= bound
         assert report.command == runs[0].moves_before[n][1]   # the move planned for it
     commands = np.array([r.command for r in runs[0].reports])
     assert np.all(np.isfinite(commands)) and np.max(np.abs(commands)) <= config.limits.a_max
@@ -243,3 +252,19 @@ def test_a_period_that_reaches_the_bound_applies_the_last_plan(load):
     assert [r.command for r in runs[1].reports] == list(commands)
     reached_twice = [n for n, r in enumerate(runs[1].reports) if r.bound_reached]
     assert reached_twice == reached
+
+
+def test_daqp_and_osqp_agree_on_the_nominal_move(load):
+    for alpha in (1.0, 0.01):
+        results = {}
+        for solver in ('osqp', 'daqp'):
+            config = load(f'mpc.solver={solver}', f'mpc.alpha={alpha}', 'sensing.ideal=true')
+            mpc, _, metrics = run(config)
+            assert metrics['terminal_met'], solver
+            results[solver] = metrics['objective']
+        assert results['daqp'] == pytest.approx(results['osqp'], rel=1e-3), alpha
+
+
+def test_an_unknown_solver_is_named_in_the_error(load):
+    with pytest.raises(ConfigError, match='mpc.solver'):
+        load('mpc.solver=qpoases')

@@ -4,20 +4,24 @@ import pytest
 from crane_core.config import load_config
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import SOLVED
-from crane_core.qp_condensed import condense, DaqpSolver
+from crane_core.qp_condensed import DaqpSolver, REGULARIZATION
 from crane_core.simulation import simulate
 
 
 @pytest.fixture(scope='module')
 def recorded(base_config):
-    """Run a nominal move; return the MPC (its QPs as OSQP was given them) and the states."""
-    config = load_config(base_config, overrides=['sensing.ideal=true'])
+    """Run a nominal move with OSQP; return the MPC (its QPs as OSQP was given them)."""
+    config = load_config(base_config, overrides=['sensing.ideal=true', 'mpc.solver=osqp'])
     mpc = EnergySwingMpc(config)
     mpc.record_qps = True
     simulate(config, mpc)
-    eliminable = np.zeros(mpc.qp.layout.size, dtype=bool)
-    eliminable[mpc.qp.layout.x.ravel()] = True
-    return mpc, eliminable
+    return mpc
+
+
+def period_of(mpc, qp):
+    """Return k of a recorded QP: the number of moves it pins."""
+    rows = mpc.qp.move_rows
+    return int(np.sum(qp.low[rows] == qp.high[rows]))
 
 
 def sparse_objective(qp, z):
@@ -31,21 +35,6 @@ def violation(qp, z):
     return float(np.max(np.maximum(qp.low - rows, 0.0) + np.maximum(rows - qp.high, 0.0)))
 
 
-def test_the_condensed_form_reproduces_the_sparse_qp(recorded):
-    mpc, eliminable = recorded
-    qp = mpc.qp.qp_log[10]                     # a period of the move, solved by OSQP
-    condensed = condense(qp.p_upper, qp.q, qp.a, qp.low, qp.high, eliminable)
-    free = -1 - condensed.keys[:len(condensed.f)]
-    assert not np.any(eliminable[free])        # the states are gone
-    osqp_z = solve_with_osqp_point(qp)
-    y = osqp_z[free]
-    z = condensed.expand(y)
-    # the states follow from the free variables through the dynamics rows, as OSQP's do
-    np.testing.assert_allclose(z, osqp_z, atol=1e-4)
-    condensed_objective = 0.5 * y @ condensed.h @ y + condensed.f @ y + condensed.constant
-    assert condensed_objective == pytest.approx(sparse_objective(qp, z), rel=1e-7)
-
-
 def solve_with_osqp_point(qp):
     """Solve a recorded QP again with OSQP, tightly, and return its solution."""
     import osqp
@@ -57,38 +46,57 @@ def solve_with_osqp_point(qp):
     return result.x
 
 
+@pytest.mark.parametrize('index', [10, 40])
+def test_the_condensed_form_reproduces_the_sparse_qp(recorded, index):
+    qp = recorded.qp.qp_log[index]                 # a period of the move, solved by OSQP
+    horizon = recorded.qp.condensed_horizon()
+    condensed = horizon.condense(period_of(recorded, qp), qp.p_upper.data, qp.q, qp.low,
+                                 qp.high)
+    osqp_z = solve_with_osqp_point(qp)
+    y, *_ = np.linalg.lstsq(condensed.basis, osqp_z - condensed.offset, rcond=None)
+    # the states (and the past) follow from the free variables as OSQP's do
+    np.testing.assert_allclose(condensed.expand(y), osqp_z, atol=1e-4)
+    other = y + 0.01 * np.sin(np.arange(len(y)))
+
+    def condensed_objective(v):       # without DAQP's regularization
+        return 0.5 * v @ condensed.h @ v - 0.5 * REGULARIZATION * v @ v + condensed.f @ v
+    # up to a constant, with the per-period values of P (the speeds) in
+    assert condensed_objective(other) - condensed_objective(y) == pytest.approx(
+        sparse_objective(qp, condensed.expand(other)) - sparse_objective(qp, osqp_z),
+        rel=1e-5)
+
+
 def test_daqp_and_osqp_agree_on_every_qp_of_a_move(recorded):
-    mpc, eliminable = recorded
-    solver = DaqpSolver(eliminable, 1e-6)
+    solver = DaqpSolver(recorded.qp.condensed_horizon(), 1e-6)
     compared = 0
-    for qp in mpc.qp.qp_log:
-        result = solver.solve(qp.p_upper, qp.q, qp.a, qp.low, qp.high, 1000)
+    for qp in recorded.qp.qp_log:
+        result = solver.solve(period_of(recorded, qp), qp.p_upper.data, qp.q, qp.low, qp.high,
+                              1000)
         if result.status != 'solved':
             assert result.z is None
             continue
         assert violation(qp, result.z) <= 1e-5          # rows in tolerance units
-        assert result.objective == pytest.approx(sparse_objective(qp, result.z), rel=1e-5)
         if qp.status in SOLVED:
-            assert result.objective == pytest.approx(qp.objective, rel=1e-3)
+            assert sparse_objective(qp, result.z) == pytest.approx(qp.objective, rel=1e-3)
             compared += 1
     assert compared >= 60          # DAQP, exact, finds a few end-game hard tries infeasible
 
 
 def test_a_warm_start_from_the_optimal_active_set_shortens_the_search(recorded):
-    mpc, eliminable = recorded
-    qp = mpc.qp.qp_log[20]
-    solver = DaqpSolver(eliminable, 1e-6)
-    cold = solver.solve(qp.p_upper, qp.q, qp.a, qp.low, qp.high, 1000)
-    warm = solver.solve(qp.p_upper, qp.q, qp.a, qp.low, qp.high, 1000)
+    qp = recorded.qp.qp_log[20]
+    solver = DaqpSolver(recorded.qp.condensed_horizon(), 1e-6)
+    k = period_of(recorded, qp)
+    cold = solver.solve(k, qp.p_upper.data, qp.q, qp.low, qp.high, 1000)
+    warm = solver.solve(k, qp.p_upper.data, qp.q, qp.low, qp.high, 1000)
     assert warm.iterations < cold.iterations / 2
     np.testing.assert_allclose(warm.z, cold.z, atol=1e-9)
 
 
 def test_an_unreachable_hard_qp_is_reported_infeasible(recorded):
-    mpc, eliminable = recorded
-    qp = mpc.qp.qp_log[0]
+    qp = recorded.qp.qp_log[0]
     low, high = qp.low.copy(), qp.high.copy()
-    row = mpc.qp.state_rows[0, 1]          # v(0): 10 m/s cannot be stopped in T at a_max
-    low[row] = high[row] = 10.0 * mpc.qp.row_scale[row]
-    result = DaqpSolver(eliminable, 1e-6).solve(qp.p_upper, qp.q, qp.a, low, high, 1000)
+    row = recorded.qp.state_rows[0, 1]          # v(0): 10 m/s cannot be stopped in T at a_max
+    low[row] = high[row] = 10.0 * recorded.qp.row_scale[row]
+    result = DaqpSolver(recorded.qp.condensed_horizon(), 1e-6).solve(
+        0, qp.p_upper.data, qp.q, low, high, 1000)
     assert result.status == 'primal infeasible' and result.z is None
