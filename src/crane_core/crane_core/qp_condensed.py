@@ -1,0 +1,230 @@
+"""The MPC's QP in condensed form, solved by DAQP (a dual active-set method on dense data).
+
+``CondensedHorizon`` eliminates the states of ``ShrinkingHorizonQp`` once per plant: the
+dynamics rows (14) give every state as a linear map of the state x(k) a period starts from
+and of the other variables (moves, epigraph s, slacks), Phi and Gamma of the prediction
+(17)-(24) over the whole horizon. A move a(j) acts on x(j..K) the same way at every period
+k < j, so the map is computed once, and A and P are multiplied by it once. A period then
+only slices: its free variables, those that no single-variable row pins, are a contiguous
+block of columns, its rows are the rows of A that still hold a free variable, and the
+objective's values that change per period (the dissipation on the speeds, (25)) enter as a
+low-rank correction. Whatever rows or objective terms the sparse QP holds are carried over.
+Rows on one free variable become DAQP's simple bounds (the move box (28), the slacks).
+"""
+
+from dataclasses import dataclass
+import time as clock
+
+import daqp
+import numpy as np
+from scipy import sparse
+from scipy.linalg import solve_triangular
+
+DAQP_INF = 1e30
+ACTIVE, LOWER, IMMUTABLE = 1, 2, 4        # DAQP's constraint sense bits
+# DAQP needs H positive definite; s and the slacks carry a linear cost only. In the QP's
+# scaled units (s ~ 1, moves ~ 0.1) this curvature changes J by under 1e-5 relative; at
+# 1e-9 instead, H's condition number made DAQP cycle on a few QPs at alpha = 0.01 and take
+# 5x longer (``./crane bench``).
+REGULARIZATION = 1e-6
+ZERO = 1e-13                               # coefficients below this (relative) are absent
+FEASIBILITY = 1e-9                         # rows without free variables, in row units
+STATUS = {1: 'solved', 2: 'solved', -1: 'primal infeasible', -2: 'cycling',
+          -4: 'maximum iterations reached'}
+
+
+@dataclass(frozen=True)
+class CondensedQp:
+    """min y'Hy/2 + f'y, bounds on y and lower <= C y <= upper; z = offset + basis y.
+
+    ``keys`` name each DAQP constraint by what it came from (a column of the condensing
+    map for a simple bound, -1 - its index; a row of A otherwise), so that an active set
+    carries over to the next period's QP.
+    """
+
+    h: np.ndarray
+    f: np.ndarray
+    c: np.ndarray
+    upper: np.ndarray          # simple bounds first, then the rows of C (DAQP's layout)
+    lower: np.ndarray
+    sense: np.ndarray
+    keys: np.ndarray
+    offset: np.ndarray
+    basis: np.ndarray
+    feasible: bool             # False when a row without free variables is violated
+
+    def expand(self, y: np.ndarray) -> np.ndarray:
+        """Return z of the sparse QP for the condensed variables y."""
+        return self.offset + self.basis @ y
+
+
+class CondensedHorizon:
+    """The map from (x(k), other variables) to z, and A and P through it, for one plant.
+
+    ``a`` and ``p_upper`` are the sparse QP's (P's values: those that do not change per
+    period), ``states[i]`` the columns of x(i), ``dynamics_rows[i - 1]`` the rows of (14)
+    that give x(i). At period k the rows of stages i > k hold.
+    """
+
+    def __init__(self, a: sparse.csc_matrix, p_upper: sparse.csc_matrix, states: np.ndarray,
+                 dynamics_rows: np.ndarray):
+        n = a.shape[1]
+        moves = states.shape[0] - 1
+        is_state = np.zeros(n, dtype=bool)
+        is_state[states.ravel()] = True
+        self.states = states
+        self.others = others = np.flatnonzero(~is_state)
+        n_x, n_o = 4 * (moves + 1), len(others)
+        dynamics = a[dynamics_rows.ravel()].toarray()
+        later = states[1:].ravel()
+        coupling = dynamics[:, later]
+        if np.any(np.triu(coupling, 1)):
+            raise ValueError('the dynamics rows do not give the states stage by stage')
+        # right-hand sides: the other variables, and x(k) entering the rows of stage k + 1
+        rhs = np.zeros((4 * moves, n_o + 4 * moves))
+        rhs[:, :n_o] = -dynamics[:, others]
+        for k in range(moves):
+            rhs[4 * k:4 * k + 4, n_o + 4 * k:n_o + 4 * k + 4] = -dynamics[4 * k:4 * k + 4,
+                                                                          states[k]]
+        response = solve_triangular(coupling, rhs, lower=True)
+        # columns: x(k) for each k (Phi), the others through the dynamics (Gamma), and the
+        # others alone (a past move, whose dynamics rows no longer hold)
+        basis = np.zeros((n, n_x + 2 * n_o))
+        basis[states.ravel(), np.arange(n_x)] = 1.0
+        basis[np.ix_(later, np.arange(4 * moves))] += response[:, n_o:]
+        basis[later, n_x:n_x + n_o] = response[:, :n_o]
+        basis[others, n_x + np.arange(n_o)] = 1.0
+        basis[others, n_x + n_o + np.arange(n_o)] = 1.0
+        touching = dynamics[:, others] != 0.0
+        stage = np.where(touching.any(axis=0), np.argmax(touching, axis=0) // 4 + 1, 0)
+        self._stage = stage                  # the stage each other variable enters, 0: none
+        self._through = n_x + np.arange(n_o)
+        self._alone = np.where(stage > 0, n_x + n_o + np.arange(n_o), self._through)
+        self.basis = basis
+        self._a = a.tocsr()
+        ab = np.asarray(self._a @ basis)
+        self._nonzero = np.abs(ab) > ZERO * np.max(np.abs(ab))
+        ab[~self._nonzero] = 0.0
+        self._ab = ab
+        tail = np.cumsum(self._nonzero[:, ::-1], axis=1)[:, ::-1]   # nonzeros from column j on
+        self._tail = np.hstack([tail, np.zeros((len(tail), 1), dtype=tail.dtype)])
+        counts = np.diff(self._a.indptr)
+        self._single_rows = np.flatnonzero(counts == 1)
+        self._single_var = self._a.indices[self._a.indptr[self._single_rows]]
+        self._single_coef = self._a.data[self._a.indptr[self._single_rows]]
+        self._p_rows = p_upper.indices
+        self._p_columns = np.repeat(np.arange(n), np.diff(p_upper.indptr))
+        self._p_reference = p_upper.data.copy()
+        full = (p_upper + sparse.triu(p_upper, k=1).T).tocsr()
+        touched = np.unique(full.indices)
+        self._gram = basis[touched].T @ (full[touched][:, touched] @ basis[touched])
+
+    def condense(self, k: int, p_data: np.ndarray, q: np.ndarray, low: np.ndarray,
+                 high: np.ndarray) -> CondensedQp:
+        """Condense period k's QP: P's values ``p_data`` (its pattern), q, and row bounds."""
+        values = np.full(self.basis.shape[0], np.nan)
+        pin_low = low[self._single_rows]
+        pinned = (pin_low == high[self._single_rows]) & np.isfinite(pin_low)
+        values[self._single_var[pinned]] = pin_low[pinned] / self._single_coef[pinned]
+        other_fixed = ~np.isnan(values[self.others])
+        column = np.where(self._stage > k, self._through, self._alone)
+        free = column[~other_fixed]
+        contiguous = len(free) > 0 and free[-1] - free[0] + 1 == len(free)
+        if not contiguous:
+            raise ValueError(f'the free variables of period {k} are not one block of columns')
+        free = slice(int(free[0]), int(free[-1]) + 1)
+        fixed = np.concatenate([4 * k + np.arange(4), column[other_fixed]])
+        fixed_values = np.concatenate([values[self.states[k]], values[self.others[other_fixed]]])
+        basis = self.basis[:, free]
+        offset = self.basis[:, fixed] @ fixed_values
+        h = self._gram[free, free].copy()
+        f = self._gram[free][:, fixed] @ fixed_values + q @ basis
+        # P's values that differ from the ones condensed once (the speeds' dissipation)
+        change = p_data - self._p_reference
+        entries = np.flatnonzero(change)
+        if len(entries):
+            rows, columns = self._p_rows[entries], self._p_columns[entries]
+            weights = change[entries] * np.where(rows == columns, 0.5, 1.0)
+            left, right = basis[rows], basis[columns]
+            correction = left.T @ (weights[:, None] * right)
+            h += correction + correction.T
+            f += left.T @ (weights * offset[columns]) + right.T @ (weights * offset[rows])
+        h[np.diag_indices_from(h)] += REGULARIZATION
+        per_row = self._tail[:, free.start] - self._tail[:, free.stop]
+        shift = self._a @ offset
+        low, high = low - shift, high - shift
+        empty = per_row == 0
+        feasible = bool(np.all(low[empty] <= FEASIBILITY) and np.all(high[empty] >= -FEASIBILITY))
+        bounded = np.isfinite(low) | np.isfinite(high)
+        ab = self._ab[:, free]
+        width = ab.shape[1]
+        bound_upper, bound_lower = np.full(width, DAQP_INF), np.full(width, -DAQP_INF)
+        single = np.flatnonzero((per_row == 1) & bounded)
+        variable = np.argmax(self._nonzero[single][:, free], axis=1)
+        coefficient = ab[single, variable]
+        side_a, side_b = high[single] / coefficient, low[single] / coefficient
+        np.minimum.at(bound_upper, variable,
+                      np.minimum(np.where(coefficient > 0.0, side_a, side_b), DAQP_INF))
+        np.maximum.at(bound_lower, variable,
+                      np.maximum(np.where(coefficient > 0.0, side_b, side_a), -DAQP_INF))
+        general = np.flatnonzero((per_row > 1) & bounded)
+        sense = np.zeros(width + len(general), dtype=np.int32)
+        sense[width:][low[general] == high[general]] = ACTIVE | IMMUTABLE
+        return CondensedQp(
+            h=h, f=f, c=ab[general],
+            upper=np.concatenate([bound_upper, np.minimum(high[general], DAQP_INF)]),
+            lower=np.concatenate([bound_lower, np.maximum(low[general], -DAQP_INF)]),
+            sense=sense, keys=np.concatenate([-1 - np.arange(free.start, free.stop), general]),
+            offset=offset, basis=basis, feasible=feasible)
+
+
+@dataclass(frozen=True)
+class DaqpResult:
+    """A DAQP solve of a condensed QP, in the sparse QP's variables."""
+
+    z: np.ndarray | None
+    status: str
+    iterations: int
+    seconds: float             # condensing and DAQP
+    solver_seconds: float      # DAQP's own set-up and solve
+
+
+class DaqpSolver:
+    """Solves a horizon's QPs one after the other, each warm-started from the last active set."""
+
+    def __init__(self, horizon: CondensedHorizon, primal_tolerance: float):
+        self.horizon = horizon
+        self.primal_tolerance = primal_tolerance
+        self._active_keys = np.zeros(0, dtype=int)
+        self._active_lower = np.zeros(0, dtype=bool)
+
+    def solve(self, k: int, p_data, q, low, high, max_iter: int) -> DaqpResult:
+        """Condense and solve; the time counts condensing and DAQP's own set-up and solve."""
+        started = clock.perf_counter()
+        qp = self.horizon.condense(k, p_data, q, low, high)
+        if not qp.feasible:
+            return DaqpResult(None, 'primal infeasible', 0, clock.perf_counter() - started, 0.0)
+        sense = qp.sense.copy()
+        active = np.isin(qp.keys, self._active_keys)
+        carried = active & (sense & IMMUTABLE == 0)
+        at_lower = np.isin(qp.keys, self._active_keys[self._active_lower])
+        sense[carried] = ACTIVE | np.where(at_lower[carried], LOWER, 0)
+        x, _, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, sense,
+                                          primal_tol=self.primal_tolerance, iter_limit=max_iter)
+        iterations = int(info['iterations'])
+        solver_seconds = info['setup_time'] + info['solve_time']
+        if exitflag == -6 and iterations < max_iter:    # a dependent carried-over set: cold
+            x, _, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, qp.sense,
+                                              primal_tol=self.primal_tolerance,
+                                              iter_limit=max_iter - iterations)
+            iterations += int(info['iterations'])
+            solver_seconds += info['setup_time'] + info['solve_time']
+        seconds = clock.perf_counter() - started
+        status = STATUS.get(exitflag, f'daqp exit flag {exitflag}')
+        if exitflag not in (1, 2):
+            return DaqpResult(None, status, iterations, seconds, solver_seconds)
+        multipliers = np.asarray(info['lam'])
+        nonzero = multipliers != 0.0
+        self._active_keys = qp.keys[nonzero]
+        self._active_lower = multipliers[nonzero] < 0.0
+        return DaqpResult(qp.expand(np.asarray(x)), status, iterations, seconds, solver_seconds)
