@@ -40,6 +40,19 @@ def assert_batch_metrics(metrics: dict, config, batch_run) -> None:
     assert metrics['terminal_met'] is batch['terminal_met']
 
 
+def test_periods_that_reach_the_solver_bound_are_counted_and_lockstep_is_still_batch(
+        graph, short_move):
+    # A bound of one iteration a period binds often; the period applies the last plan's move.
+    config, running = graph(*short_move, 'mpc.period_iterations=1')
+    with running:
+        running.wait_connected()
+        metrics, _ = running.run_move()
+    mpc = make_controller('mpc', config)
+    assert_batch_metrics(metrics, config, simulate(config, mpc))
+    bound = sum(r.bound_reached for r in mpc.reports)
+    assert bound > 0 and metrics['bound_periods'] == bound
+
+
 def test_a_later_move_is_the_batch_run_from_where_the_last_one_ended(graph, short_move):
     # After a move the controller holds the crane, a command every period. The next goal
     # started at the instant the holding command had already answered, so the plant applied

@@ -373,53 +373,49 @@ def run_bench(args: argparse.Namespace) -> int:
         return run_realtime_bench(args)
     from crane_bringup import bench
     result = bench.run(lambda name: load(name, [PAPER_SENSING, *args.set]))
-    print(bench.format_report(result))
+    return report_bench(args, bench.format_report(result), result)
+
+
+def report_bench(args: argparse.Namespace, report: str, result: dict) -> int:
+    """Print a bench's report and, with --json, write its figures."""
+    print(report)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
         print(f'wrote {args.json}')
     return 0
+
+
+def demo_move(args: argparse.Namespace, mode: str):
+    """Return the demo move's configuration and its RunOptions(out, bag) for a graph bench."""
+    from crane_bringup import orchestrate
+    overrides = ['mpc.alpha=0.01', *args.set]
+
+    def options_for(out: Path, bag: Path | None = None) -> orchestrate.RunOptions:
+        return orchestrate.RunOptions(
+            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
+            overrides=overrides, controller='mpc', mode=mode, out=out, bag=bag)
+    return load('nominal', overrides), options_for
 
 
 def run_recording_bench(args: argparse.Namespace) -> int:
-    from crane_bringup import orchestrate, recording_bench
-    overrides = ['mpc.alpha=0.01', *args.set]
-    config = load('nominal', overrides)
+    from crane_bringup import recording_bench
+    config, options = demo_move(args, 'lockstep')
     out = Path(args.out)
-
-    def options_for(recorded: bool) -> orchestrate.RunOptions:
-        return orchestrate.RunOptions(
-            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
-            overrides=overrides, controller='mpc', mode='lockstep',
-            out=out / ('recorded' if recorded else 'unrecorded'),
-            bag=out / 'recorded' / 'bag' if recorded else None)
-    result = recording_bench.measure(options_for, config, config_dir() / 'nodes.yaml',
-                                     args.runs)
-    print(recording_bench.format_report(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
-        print(f'wrote {args.json}')
-    return 0
+    result = recording_bench.measure(
+        lambda recorded: options(out / ('recorded' if recorded else 'unrecorded'),
+                                 out / 'recorded' / 'bag' if recorded else None),
+        config, config_dir() / 'nodes.yaml', args.runs)
+    return report_bench(args, recording_bench.format_report(result), result)
 
 
 def run_realtime_bench(args: argparse.Namespace) -> int:
-    from crane_bringup import orchestrate, realtime_bench
+    from crane_bringup import realtime_bench
     if args.load < 0:
         raise ConfigError('--load', str(args.load), 'must be a number of processes, >= 0')
-    overrides = ['mpc.alpha=0.01', *args.set]
-    config = load('nominal', overrides)
-    out = Path(args.out)
-
-    def options_for(run: int) -> orchestrate.RunOptions:
-        return orchestrate.RunOptions(
-            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
-            overrides=overrides, controller='mpc', mode='realtime', out=out / f'run{run + 1}')
-    result = realtime_bench.measure(options_for, config, config_dir() / 'nodes.yaml',
-                                    args.runs, args.load)
-    print(realtime_bench.format_report(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
-        print(f'wrote {args.json}')
-    return 0
+    config, options = demo_move(args, 'realtime')
+    result = realtime_bench.measure(lambda run: options(Path(args.out) / f'run{run + 1}'),
+                                    config, config_dir() / 'nodes.yaml', args.runs, args.load)
+    return report_bench(args, realtime_bench.format_report(result), result)
 
 
 def run_faults(args: argparse.Namespace) -> int:

@@ -354,6 +354,7 @@ class Graph:
             else None,
             'dropped_inputs': monitor.dropped_inputs(),
             'softened_periods': monitor.counter('softened_periods'),
+            'bound_periods': monitor.counter('bound_periods'),
             'lost_state_samples': lost,
         })
         return metrics, trajectory

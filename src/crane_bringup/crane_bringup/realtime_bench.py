@@ -22,10 +22,10 @@ BUSY_LOOP = 'while True: pass'
 
 @contextmanager
 def busy_cores(count: int):
-    """Keep ``count`` processes spinning on the CPU while the block runs."""
+    """Keep ``count`` processes spinning on the CPU while the block runs; yield them."""
     loops = [subprocess.Popen([sys.executable, '-c', BUSY_LOOP]) for _ in range(count)]
     try:
-        yield
+        yield loops
     finally:
         for loop in loops:
             loop.kill()

@@ -299,7 +299,7 @@ def in_tmp(argv: list[str], tmp_path: Path) -> list[str]:
 
 
 OUT_COMMANDS = [['run'], ['demo'], ['simulate'], ['reproduce'], ['bench', '--recording'],
-                ['replay', 'BAG', '--rerun'], ['report', 'BAG']]
+                ['bench', '--realtime'], ['replay', 'BAG', '--rerun'], ['report', 'BAG']]
 
 
 @pytest.mark.parametrize('command', OUT_COMMANDS, ids=lambda argv: '_'.join(argv))
@@ -366,3 +366,18 @@ def test_a_bad_node_parameter_stops_the_run_before_any_node_starts(tmp_path, mon
     error = capsys.readouterr().err
     assert f'{nodes}: /**/crane_controller: estimate_timeout: ' in error
     assert 'Traceback' not in error and not (tmp_path / 'run').exists()
+
+
+def test_the_busy_processes_of_the_realtime_bench_run_during_it_and_are_gone_after():
+    from crane_bringup.realtime_bench import busy_cores
+    with busy_cores(2) as loops:
+        assert len(loops) == 2 and all(loop.poll() is None for loop in loops)
+        assert all('while True' in Path(f'/proc/{loop.pid}/cmdline').read_text()
+                   for loop in loops)
+    assert all(loop.returncode is not None for loop in loops)
+    assert not any(Path(f'/proc/{loop.pid}').exists() for loop in loops)
+
+
+def test_a_negative_load_is_refused(capsys):
+    assert cli.main(['bench', '--realtime', '--load', '-1']) == 2
+    assert '--load: -1: must be a number of processes' in capsys.readouterr().err

@@ -74,6 +74,7 @@ class ControllerNode(CraneNode):
         self.rejected_goals = 0
         self.deadline_misses = 0
         self.softened_periods = 0
+        self.bound_periods = 0          # periods whose solver work reached its bound
         self.latency_ms = 0.0           # of the latest command: estimate in, command out
         self.accel_publisher = self.create_publisher(AccelStamped, 'cmd/accel', RELIABLE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'cmd/force', RELIABLE_QOS)
@@ -374,6 +375,8 @@ class ControllerNode(CraneNode):
         report = reports[-1] if reports and self.move.stopping is None else None
         if report is not None and report.softened:
             self.softened_periods += 1
+        if report is not None and report.bound_reached:
+            self.bound_periods += 1
         level = DiagnosticStatus.ERROR if self.move.stop_reason else (
             DiagnosticStatus.WARN if report is not None and report.softened
             else DiagnosticStatus.OK)
@@ -381,6 +384,7 @@ class ControllerNode(CraneNode):
                    else f'{self.controller_type} running')
         values = {'controller_type': self.controller_type,
                   'softened_periods': self.softened_periods,
+                  'bound_periods': self.bound_periods,
                   'deadline_misses': self.deadline_misses,
                   'dropped_inputs': self.dropped_inputs,
                   'rejected_goals': self.rejected_goals,
