@@ -236,10 +236,20 @@ class ShrinkingHorizonQp:
                            polish_refine_iter=10, warm_starting=True, verbose=False)
 
     def condensed_horizon(self) -> CondensedHorizon:
-        """Condense the scaled QP (P's values without the per-period dissipation) for DAQP."""
+        """Condense the scaled QP (P's values without the per-period dissipation) for DAQP.
+
+        Each period's pattern, hard and soft, is prepared here: which rows pin or bound
+        does not depend on the measured state or the applied moves.
+        """
         reference = self._p_pattern.copy()
         reference.data = self._p_base * self._p_scale
-        return CondensedHorizon(self._a, reference, self.layout.x, self.dynamics_rows)
+        horizon = CondensedHorizon(self._a, reference, self.layout.x, self.dynamics_rows)
+        state, applied = np.zeros(4), np.zeros(self.moves)
+        for k in range(self.moves):
+            for soft in (False, True):
+                low, high = self.bounds(k, state, applied, soft)
+                horizon.prepare(k, low * self._row_scale, high * self._row_scale)
+        return horizon
 
     @property
     def variable_scale(self) -> np.ndarray:

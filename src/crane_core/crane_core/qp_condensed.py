@@ -38,8 +38,9 @@ class CondensedQp:
     """min y'Hy/2 + f'y, bounds on y and lower <= C y <= upper; z = offset + basis y.
 
     ``keys`` name each DAQP constraint by what it came from (a column of the condensing
-    map for a simple bound, -1 - its index; a row of A otherwise), so that an active set
-    carries over to the next period's QP.
+    map for a simple bound; the number of columns plus a row of A otherwise, the first of
+    the identical rows it stands for), so that an active set carries over to the next
+    period's QP.
     """
 
     h: np.ndarray
@@ -58,12 +59,38 @@ class CondensedQp:
         return self.offset + self.basis @ y
 
 
+@dataclass(frozen=True)
+class _Pattern:
+    """What a period's QP takes from which variables are pinned and which rows are bounded.
+
+    The values (the pins, the bounds, the objective) are filled in per period. ``rows`` are
+    the rows of A that a period reads: first the constraint rows, grouped (rows on one free
+    variable by that variable, rows on several by their coefficients: identical rows become
+    one DAQP constraint), then the bounded rows without free variables, only checked.
+    """
+
+    free: slice                # the free columns of the condensing map
+    pins: np.ndarray           # the row whose bound pins each fixed column's variable
+    pin_coefficients: np.ndarray
+    fixed: np.ndarray          # the fixed columns of the map
+    gram_fixed: np.ndarray     # the objective's coupling of free and fixed columns
+    rows: np.ndarray
+    a_rows: sparse.csr_matrix  # A's rows of ``rows``
+    grouped: int               # the constraint rows are rows[:grouped]
+    coefficients: np.ndarray   # of the free variable (a single-variable row), else 1
+    starts: np.ndarray         # where each group starts in rows[:grouped]
+    slots: np.ndarray          # each group's DAQP constraint
+    c: np.ndarray
+    keys: np.ndarray
+
+
 class CondensedHorizon:
     """The map from (x(k), other variables) to z, and A and P through it, for one plant.
 
     ``a`` and ``p_upper`` are the sparse QP's (P's values: those that do not change per
     period), ``states[i]`` the columns of x(i), ``dynamics_rows[i - 1]`` the rows of (14)
-    that give x(i). At period k the rows of stages i > k hold.
+    that give x(i). At period k the rows of stages i > k hold. ``prepare`` builds a period's
+    pattern ahead from sample bounds; a period whose pattern was not prepared builds it.
     """
 
     def __init__(self, a: sparse.csc_matrix, p_upper: sparse.csc_matrix, states: np.ndarray,
@@ -101,6 +128,7 @@ class CondensedHorizon:
         self._through = n_x + np.arange(n_o)
         self._alone = np.where(stage > 0, n_x + n_o + np.arange(n_o), self._through)
         self.basis = basis
+        self._basis_by_column = np.asfortranarray(basis)   # a period's free block: one slice
         self._a = a.tocsr()
         ab = np.asarray(self._a @ basis)
         self._nonzero = np.abs(ab) > ZERO * np.max(np.abs(ab))
@@ -118,64 +146,121 @@ class CondensedHorizon:
         full = (p_upper + sparse.triu(p_upper, k=1).T).tocsr()
         touched = np.unique(full.indices)
         self._gram = basis[touched].T @ (full[touched][:, touched] @ basis[touched])
+        self._probe = np.random.default_rng(0).uniform(1.0, 2.0, basis.shape[1])
+        self._patterns: dict[tuple, _Pattern] = {}
 
-    def condense(self, k: int, p_data: np.ndarray, q: np.ndarray, low: np.ndarray,
-                 high: np.ndarray) -> CondensedQp:
-        """Condense period k's QP: P's values ``p_data`` (its pattern), q, and row bounds."""
-        values = np.full(self.basis.shape[0], np.nan)
+    @property
+    def key_count(self) -> int:
+        """Return the number of constraint keys: the map's columns and A's rows."""
+        return self.basis.shape[1] + self._a.shape[0]
+
+    def _pattern_key(self, k: int, low: np.ndarray, high: np.ndarray):
         pin_low = low[self._single_rows]
         pinned = (pin_low == high[self._single_rows]) & np.isfinite(pin_low)
-        values[self._single_var[pinned]] = pin_low[pinned] / self._single_coef[pinned]
-        other_fixed = ~np.isnan(values[self.others])
+        bounded = np.isfinite(low) | np.isfinite(high)
+        return (k, pinned.tobytes(), bounded.tobytes()), pinned, bounded
+
+    def prepare(self, k: int, low: np.ndarray, high: np.ndarray) -> None:
+        """Build ahead the pattern of period k's QPs with bounds like ``low``, ``high``."""
+        key, pinned, bounded = self._pattern_key(k, low, high)
+        self._patterns[key] = self._pattern(k, pinned, bounded)
+
+    def _pattern(self, k: int, pinned: np.ndarray, bounded: np.ndarray) -> _Pattern:
+        pin_rows = self._single_rows[pinned]
+        # the row that pins each variable (of several, the last, as an assignment would)
+        pin_of = np.full(self.basis.shape[0], -1)
+        pin_of[self._single_var[pinned]] = np.arange(len(pin_rows))
+        other_fixed = pin_of[self.others] >= 0
         column = np.where(self._stage > k, self._through, self._alone)
         free = column[~other_fixed]
         contiguous = len(free) > 0 and free[-1] - free[0] + 1 == len(free)
         if not contiguous:
             raise ValueError(f'the free variables of period {k} are not one block of columns')
         free = slice(int(free[0]), int(free[-1]) + 1)
+        width = free.stop - free.start
         fixed = np.concatenate([4 * k + np.arange(4), column[other_fixed]])
-        fixed_values = np.concatenate([values[self.states[k]], values[self.others[other_fixed]]])
-        basis = self.basis[:, free]
-        offset = self.basis[:, fixed] @ fixed_values
+        pin = pin_of[np.concatenate([self.states[k], self.others[other_fixed]])]
+        if np.any(pin[:4] < 0):
+            raise ValueError(f'x({k}) is not pinned')
+        per_row = self._tail[:, free.start] - self._tail[:, free.stop]
+        single = np.flatnonzero((per_row == 1) & bounded)
+        variable = np.argmax(self._nonzero[single][:, free], axis=1)
+        by_variable = np.argsort(variable, kind='stable')
+        single, variable = single[by_variable], variable[by_variable]
+        single_starts = np.flatnonzero(np.diff(variable, prepend=-1))
+        general = np.flatnonzero((per_row > 1) & bounded)
+        c = self._ab[general][:, free]
+        # identical rows by a fingerprint, checked: rows that differ are never merged
+        _, first, group = np.unique(c @ self._probe[free], return_index=True,
+                                    return_inverse=True)
+        if not np.array_equal(c, c[first[group]]):
+            first = group = np.arange(len(general))
+        order = np.argsort(first)            # the groups in the order of their first rows
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        group = rank[group]
+        by_group = np.argsort(group, kind='stable')
+        general_starts = np.flatnonzero(np.diff(group[by_group], prepend=-1))
+        rows = np.concatenate([single, general[by_group],
+                               np.flatnonzero((per_row == 0) & bounded)])
+        return _Pattern(
+            free=free, pins=pin_rows[pin], pin_coefficients=self._single_coef[pinned][pin],
+            fixed=fixed, gram_fixed=self._gram[free][:, fixed],
+            rows=rows, a_rows=self._a[rows],
+            grouped=len(single) + len(general),
+            coefficients=np.concatenate([self._ab[single, free.start + variable],
+                                         np.ones(len(general))]),
+            starts=np.concatenate([single_starts, len(single) + general_starts]),
+            slots=np.concatenate([variable[single_starts], width + np.arange(len(order))]),
+            c=np.ascontiguousarray(c[first[order]]),
+            keys=np.concatenate([np.arange(free.start, free.stop),
+                                 self.basis.shape[1] + general[first[order]]]))
+
+    def condense(self, k: int, p_data: np.ndarray, q: np.ndarray, low: np.ndarray,
+                 high: np.ndarray) -> CondensedQp:
+        """Condense period k's QP: P's values ``p_data`` (its pattern), q, and row bounds."""
+        key, pinned, bounded = self._pattern_key(k, low, high)
+        pattern = self._patterns.get(key) or self._pattern(k, pinned, bounded)
+        free = pattern.free
+        fixed_values = low[pattern.pins] / pattern.pin_coefficients
+        basis = self._basis_by_column[:, free]
+        offset = self._basis_by_column[:, pattern.fixed] @ fixed_values
         h = self._gram[free, free].copy()
-        f = self._gram[free][:, fixed] @ fixed_values + q @ basis
+        f = pattern.gram_fixed @ fixed_values + q @ basis
         # P's values that differ from the ones condensed once (the speeds' dissipation)
         change = p_data - self._p_reference
         entries = np.flatnonzero(change)
         if len(entries):
             rows, columns = self._p_rows[entries], self._p_columns[entries]
             weights = change[entries] * np.where(rows == columns, 0.5, 1.0)
-            left, right = basis[rows], basis[columns]
+            left, right = self.basis[rows, free], self.basis[columns, free]
             correction = left.T @ (weights[:, None] * right)
             h += correction + correction.T
             f += left.T @ (weights * offset[columns]) + right.T @ (weights * offset[rows])
-        h[np.diag_indices_from(h)] += REGULARIZATION
-        per_row = self._tail[:, free.start] - self._tail[:, free.stop]
-        shift = self._a @ offset
-        low, high = low - shift, high - shift
-        empty = per_row == 0
-        feasible = bool(np.all(low[empty] <= FEASIBILITY) and np.all(high[empty] >= -FEASIBILITY))
-        bounded = np.isfinite(low) | np.isfinite(high)
-        ab = self._ab[:, free]
-        width = ab.shape[1]
-        bound_upper, bound_lower = np.full(width, DAQP_INF), np.full(width, -DAQP_INF)
-        single = np.flatnonzero((per_row == 1) & bounded)
-        variable = np.argmax(self._nonzero[single][:, free], axis=1)
-        coefficient = ab[single, variable]
-        side_a, side_b = high[single] / coefficient, low[single] / coefficient
-        np.minimum.at(bound_upper, variable,
-                      np.minimum(np.where(coefficient > 0.0, side_a, side_b), DAQP_INF))
-        np.maximum.at(bound_lower, variable,
-                      np.maximum(np.where(coefficient > 0.0, side_b, side_a), -DAQP_INF))
-        general = np.flatnonzero((per_row > 1) & bounded)
-        sense = np.zeros(width + len(general), dtype=np.int32)
-        sense[width:][low[general] == high[general]] = ACTIVE | IMMUTABLE
-        return CondensedQp(
-            h=h, f=f, c=ab[general],
-            upper=np.concatenate([bound_upper, np.minimum(high[general], DAQP_INF)]),
-            lower=np.concatenate([bound_lower, np.maximum(low[general], -DAQP_INF)]),
-            sense=sense, keys=np.concatenate([-1 - np.arange(free.start, free.stop), general]),
-            offset=offset, basis=basis, feasible=feasible)
+        h.flat[::h.shape[0] + 1] += REGULARIZATION
+        shift = pattern.a_rows @ offset
+        low, high = low[pattern.rows] - shift, high[pattern.rows] - shift
+        grouped = pattern.grouped
+        feasible = bool(np.all(low[grouped:] <= FEASIBILITY)
+                        and np.all(high[grouped:] >= -FEASIBILITY))
+        # a row's bounds on its free variable (on C y for the rows of C, coefficient 1)
+        coefficients = pattern.coefficients
+        side_a, side_b = high[:grouped] / coefficients, low[:grouped] / coefficients
+        positive = coefficients > 0.0
+        count = len(pattern.keys)
+        upper, lower = np.full(count, DAQP_INF), np.full(count, -DAQP_INF)
+        if grouped:
+            upper[pattern.slots] = np.minimum(
+                np.minimum.reduceat(np.where(positive, side_a, side_b), pattern.starts),
+                DAQP_INF)
+            lower[pattern.slots] = np.maximum(
+                np.maximum.reduceat(np.where(positive, side_b, side_a), pattern.starts),
+                -DAQP_INF)
+        width = free.stop - free.start
+        sense = np.zeros(count, dtype=np.int32)
+        sense[width:][lower[width:] == upper[width:]] = ACTIVE | IMMUTABLE
+        return CondensedQp(h=h, f=f, c=pattern.c, upper=upper, lower=lower, sense=sense,
+                           keys=pattern.keys, offset=offset, basis=basis, feasible=feasible)
 
 
 @dataclass(frozen=True)
@@ -195,8 +280,8 @@ class DaqpSolver:
     def __init__(self, horizon: CondensedHorizon, primal_tolerance: float):
         self.horizon = horizon
         self.primal_tolerance = primal_tolerance
-        self._active_keys = np.zeros(0, dtype=int)
-        self._active_lower = np.zeros(0, dtype=bool)
+        # the last active set, by constraint key: ACTIVE, with LOWER at the lower bound
+        self._active = np.zeros(horizon.key_count, dtype=np.int32)
 
     def solve(self, k: int, p_data, q, low, high, max_iter: int) -> DaqpResult:
         """Condense and solve; the time counts condensing and DAQP's own set-up and solve."""
@@ -204,11 +289,7 @@ class DaqpSolver:
         qp = self.horizon.condense(k, p_data, q, low, high)
         if not qp.feasible:
             return DaqpResult(None, 'primal infeasible', 0, clock.perf_counter() - started, 0.0)
-        sense = qp.sense.copy()
-        active = np.isin(qp.keys, self._active_keys)
-        carried = active & (sense & IMMUTABLE == 0)
-        at_lower = np.isin(qp.keys, self._active_keys[self._active_lower])
-        sense[carried] = ACTIVE | np.where(at_lower[carried], LOWER, 0)
+        sense = np.where(qp.sense & IMMUTABLE, qp.sense, self._active[qp.keys])
         x, _, exitflag, info = daqp.solve(qp.h, qp.f, qp.c, qp.upper, qp.lower, sense,
                                           primal_tol=self.primal_tolerance, iter_limit=max_iter)
         iterations = int(info['iterations'])
@@ -225,6 +306,6 @@ class DaqpSolver:
             return DaqpResult(None, status, iterations, seconds, solver_seconds)
         multipliers = np.asarray(info['lam'])
         nonzero = multipliers != 0.0
-        self._active_keys = qp.keys[nonzero]
-        self._active_lower = multipliers[nonzero] < 0.0
+        self._active[:] = 0
+        self._active[qp.keys[nonzero]] = ACTIVE | np.where(multipliers[nonzero] < 0.0, LOWER, 0)
         return DaqpResult(qp.expand(np.asarray(x)), status, iterations, seconds, solver_seconds)
