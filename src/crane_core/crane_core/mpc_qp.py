@@ -206,6 +206,9 @@ class ShrinkingHorizonQp:
         self._a = self._scaled(a_rows)
         columns = np.repeat(np.arange(lay.size), np.diff(p_upper.indptr))
         self._p_pattern = p_upper
+        self._p_columns = columns
+        # an entry off the diagonal stands for two of P
+        self._p_weight = np.where(p_upper.indices == columns, 0.5, 1.0)
         self._p_scale = self._scale[p_upper.indices] * self._scale[columns]
 
         def diagonal_index(column):
@@ -422,8 +425,7 @@ class ShrinkingHorizonQp:
                                       min(self.config.mpc.max_iterations, iteration_bound))
             z, status, iterations, seconds = (result.z, result.status, result.iterations,
                                               result.seconds)
-            objective = np.inf if z is None else _objective(self._p_pattern, p_scaled,
-                                                            q_scaled, z)
+            objective = np.inf if z is None else self._objective(p_scaled, q_scaled, z)
         else:
             z, status, iterations, seconds, objective = self._solve_osqp(
                 moves_left, p_scaled, q_scaled, low, high, warm, soft, iteration_bound)
@@ -436,6 +438,11 @@ class ShrinkingHorizonQp:
         opened = z is not None and soft and bool(np.any(
             z[self.layout.slacks] > 1e-3 * self._scale[self.layout.slacks]))
         return Solution(z, status, iterations, seconds, opened)
+
+    def _objective(self, p_data: np.ndarray, q: np.ndarray, z: np.ndarray) -> float:
+        """Return z'Pz/2 + q'z for P's values ``p_data`` (its upper triangle's pattern)."""
+        products = z[self._p_pattern.indices] * z[self._p_columns]
+        return float(np.dot(self._p_weight * p_data, products) + q @ z)
 
     def _solve_osqp(self, moves_left: int, p_scaled, q_scaled, low, high, warm, soft: bool,
                     iteration_bound: int):
@@ -460,10 +467,3 @@ class ShrinkingHorizonQp:
         info = result.info
         return (result.x, info.status, info.iter, info.solve_time + info.polish_time,
                 info.obj_val)
-
-
-def _objective(p_upper: sparse.csc_matrix, p_data: np.ndarray, q: np.ndarray,
-               z: np.ndarray) -> float:
-    """Return z'Pz/2 + q'z for P given by its upper triangle's pattern and values."""
-    upper = sparse.csc_matrix((p_data, p_upper.indices, p_upper.indptr), shape=p_upper.shape)
-    return float(z @ (upper @ z) - 0.5 * z @ (upper.diagonal() * z) + q @ z)

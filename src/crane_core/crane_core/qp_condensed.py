@@ -9,7 +9,10 @@ only slices: its free variables, those that no single-variable row pins, are a c
 block of columns, its rows are the rows of A that still hold a free variable, and the
 objective's values that change per period (the dissipation on the speeds, (25)) enter as a
 low-rank correction. Whatever rows or objective terms the sparse QP holds are carried over.
-Rows on one free variable become DAQP's simple bounds (the move box (28), the slacks).
+Rows on one free variable become DAQP's simple bounds (the move box (28), the slacks), and
+identical rows one constraint (in a hard try, the two speed bound rows (29) of a speed).
+What of this follows from which variables are pinned and which rows bound, the period's
+pattern, is built with the map for every period (hard and soft): a period fills in values.
 """
 
 from dataclasses import dataclass
