@@ -238,15 +238,19 @@ class ShrinkingHorizonQp:
                            max_iter=config.mpc.max_iterations, polishing=False,
                            polish_refine_iter=10, warm_starting=True, verbose=False)
 
-    def condensed_horizon(self) -> CondensedHorizon:
+    def condensed_horizon(self, before: CondensedHorizon | None = None) -> CondensedHorizon:
         """Condense the scaled QP (P's values without the per-period dissipation) for DAQP.
 
-        Each period's pattern, hard and soft, is prepared here: which rows pin or bound
-        does not depend on the measured state or the applied moves.
+        Each period's pattern, hard and soft, is built here (which rows pin or bound does not
+        depend on the measured state or the applied moves), or, after a parameter step, taken
+        from the horizon ``before`` it with this plant's values.
         """
         reference = self._p_pattern.copy()
         reference.data = self._p_base * self._p_scale
         horizon = CondensedHorizon(self._a, reference, self.layout.x, self.dynamics_rows)
+        if before is not None:
+            horizon.take_patterns(before)
+            return horizon
         state, applied = np.zeros(4), np.zeros(self.moves)
         for k in range(self.moves):
             for soft in (False, True):
@@ -280,8 +284,9 @@ class ShrinkingHorizonQp:
         """Plan with new plant parameters from now on (a measured rope length or mass).
 
         The dynamics rows (G, H of the rope length) and E_mech (masses, length) change values,
-        not shape: OSQP takes them as an update, without a new set-up; DAQP's condensing is
-        done again (its active set carries over).
+        not shape: OSQP takes them as an update, without a new set-up; DAQP's condensing map
+        is made again (its active set carries over) and its periods' patterns take the new
+        values (building them anew cost 80 ms, most of a period).
         """
         self.config = replace(self.config, plant=plant)
         a_new = self._scaled(self._constraints(self._state_units)[0])
@@ -291,7 +296,7 @@ class ShrinkingHorizonQp:
             raise ValueError('new plant parameters changed the structure of the QP')
         self._a, self._p_base = a_new, self._base_values(p_new)
         if self._daqp is not None:
-            self._daqp.horizon = self.condensed_horizon()
+            self._daqp.horizon = self.condensed_horizon(before=self._daqp.horizon)
         else:
             self._solver.update(Ax=a_new.data)
 

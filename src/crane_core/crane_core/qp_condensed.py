@@ -15,7 +15,7 @@ What of this follows from which variables are pinned and which rows bound, the p
 pattern, is built with the map for every period (hard and soft): a period fills in values.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import time as clock
 
 import daqp
@@ -74,17 +74,23 @@ class _Pattern:
 
     free: slice                # the free columns of the condensing map
     pins: np.ndarray           # the row whose bound pins each fixed column's variable
-    pin_coefficients: np.ndarray
+    pin_singles: np.ndarray    # ... as an index of the single-variable rows
     fixed: np.ndarray          # the fixed columns of the map
-    gram_fixed: np.ndarray     # the objective's coupling of free and fixed columns
     rows: np.ndarray
-    a_rows: sparse.csr_matrix  # A's rows of ``rows``
     grouped: int               # the constraint rows are rows[:grouped]
-    coefficients: np.ndarray   # of the free variable (a single-variable row), else 1
+    single: np.ndarray         # the single-variable constraint rows, and their columns
+    single_columns: np.ndarray
+    general: np.ndarray        # the rows on several free variables, by group
+    group: np.ndarray          # ... and the group of each
+    first: np.ndarray          # the first row of each group, in ``general``
     starts: np.ndarray         # where each group starts in rows[:grouped]
     slots: np.ndarray          # each group's DAQP constraint
-    c: np.ndarray
     keys: np.ndarray
+    # the values, from the plant's A and P:
+    pin_coefficients: np.ndarray
+    gram_fixed: np.ndarray     # the objective's coupling of free and fixed columns
+    coefficients: np.ndarray   # of the free variable (a single-variable row), else 1
+    c: np.ndarray
 
 
 class CondensedHorizon:
@@ -206,18 +212,45 @@ class CondensedHorizon:
         general_starts = np.flatnonzero(np.diff(group[by_group], prepend=-1))
         rows = np.concatenate([single, general[by_group],
                                np.flatnonzero((per_row == 0) & bounded)])
-        return _Pattern(
-            free=free, pins=pin_rows[pin], pin_coefficients=self._single_coef[pinned][pin],
-            fixed=fixed, gram_fixed=self._gram[free][:, fixed],
-            rows=rows, a_rows=self._a[rows],
-            grouped=len(single) + len(general),
-            coefficients=np.concatenate([self._ab[single, free.start + variable],
-                                         np.ones(len(general))]),
+        pin_singles = np.flatnonzero(pinned)[pin]
+        structure = dict(
+            free=free, pins=pin_rows[pin], pin_singles=pin_singles, fixed=fixed, rows=rows,
+            grouped=len(single) + len(general), single=single,
+            single_columns=free.start + variable, general=general[by_group],
+            group=group[by_group], first=general_starts,
             starts=np.concatenate([single_starts, len(single) + general_starts]),
             slots=np.concatenate([variable[single_starts], width + np.arange(len(order))]),
-            c=np.ascontiguousarray(c[first[order]]),
             keys=np.concatenate([np.arange(free.start, free.stop),
                                  self.basis.shape[1] + general[first[order]]]))
+        return _Pattern(**structure, **self._values(structure))
+
+    def _values(self, structure) -> dict:
+        """Return the values of a pattern: what A and P of this plant give its indices."""
+        free = structure['free']
+        return dict(
+            pin_coefficients=self._single_coef[structure['pin_singles']],
+            gram_fixed=self._gram[free][:, structure['fixed']],
+            coefficients=np.concatenate([
+                self._ab[structure['single'], structure['single_columns']],
+                np.ones(len(structure['general']))]),
+            c=np.ascontiguousarray(self._ab[structure['general'][structure['first']]][:, free]))
+
+    def take_patterns(self, other: 'CondensedHorizon') -> None:
+        """Take the patterns of ``other``, the horizon of the plant before a parameter step.
+
+        Which rows pin, bound or hold a free variable does not change with the values, so
+        the patterns are kept and only their values taken from this plant (a tenth of
+        building them). Unless that is so, or rows merged as identical still are, they
+        are built again when a period needs them.
+        """
+        if not np.array_equal(self._nonzero, other._nonzero):
+            return
+        for key, pattern in other._patterns.items():
+            values = self._values(pattern.__dict__)
+            free = pattern.free
+            merged = self._ab[pattern.general][:, free]
+            if np.array_equal(merged, values['c'][pattern.group]):
+                self._patterns[key] = replace(pattern, **values)
 
     def condense(self, k: int, p_data: np.ndarray, q: np.ndarray, low: np.ndarray,
                  high: np.ndarray) -> CondensedQp:
@@ -241,7 +274,7 @@ class CondensedHorizon:
             h += correction + correction.T
             f += left.T @ (weights * offset[columns]) + right.T @ (weights * offset[rows])
         h.flat[::h.shape[0] + 1] += REGULARIZATION
-        shift = pattern.a_rows @ offset
+        shift = (self._a @ offset)[pattern.rows]
         low, high = low[pattern.rows] - shift, high[pattern.rows] - shift
         grouped = pattern.grouped
         feasible = bool(np.all(low[grouped:] <= FEASIBILITY)

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -100,3 +102,26 @@ def test_an_unreachable_hard_qp_is_reported_infeasible(recorded):
     result = DaqpSolver(recorded.qp.condensed_horizon(), 1e-6).solve(
         0, qp.p_upper.data, qp.q, low, high, 1000)
     assert result.status == 'primal infeasible' and result.z is None
+
+
+def test_after_a_parameter_step_the_kept_patterns_condense_as_new_ones(base_config):
+    # the patterns of the old plant with the new plant's values, against patterns built anew
+    config = load_config(base_config, overrides=['sensing.ideal=true'])
+    mpc = EnergySwingMpc(config)
+    mpc.start((0.0, 0.0, 0.0, 0.0))
+    qp = mpc.qp
+    before = qp.condensed_horizon()
+    qp.set_plant(replace(config.plant, l=1.0, m=1.5))
+    kept, fresh = qp.condensed_horizon(before=before), qp.condensed_horizon()
+    assert len(kept._patterns) == len(fresh._patterns) == 2 * config.control_moves
+    state = np.array([-0.3, 0.05, 0.01, -0.02])
+    speeds = np.full(config.control_moves + 1, 0.05)
+    for k in (0, 20, config.control_moves - 2):
+        for soft in (False, True):
+            p_data, q = qp.energy_terms(k, speeds, mpc._friction)
+            low, high = qp.bounds(k, state, np.full(config.control_moves, 0.01), soft)
+            low, high = low * qp.row_scale, high * qp.row_scale
+            p_data, q = p_data * qp._p_scale, q * qp.variable_scale
+            ours, theirs = (h.condense(k, p_data, q, low, high) for h in (kept, fresh))
+            for field in ('h', 'f', 'c', 'upper', 'lower', 'sense', 'keys', 'offset'):
+                np.testing.assert_array_equal(getattr(ours, field), getattr(theirs, field))
