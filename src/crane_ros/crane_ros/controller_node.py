@@ -25,6 +25,7 @@ period is rejected with the reason. At SIGINT or SIGTERM the node brings the cra
 before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
 """
 
+import math
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -67,6 +68,7 @@ class ControllerNode(CraneNode):
         self.commanded = CommandedAccelerations(self.config.timing.t_0, self.config.plant)
         self.published: dict[int, tuple] = {}       # the latest commands sent, by instant
         self.estimate: tuple[int, tuple, float] | None = None   # (sample, state, wall s)
+        self.clock_at_estimate = 0      # the sim clock's sample when it came
         self.stale_ticks = 0            # realtime: ticks in a row with no recent estimate
         self.pending_goals: list[JointTrajectory] = []      # decided on the next estimate
         self.reported_stop: str | None = None
@@ -163,9 +165,14 @@ class ControllerNode(CraneNode):
         start = sample                  # lockstep: the plant waits there (_can_start_at)
         if self.mode == 'realtime':
             # the move starts once its plan is ready, a period ahead, so that its first command
-            # is at the drive on time too (the sim clock may not have passed the estimate yet)
-            lead = round(controller.period / config.timing.t_0)
-            start = max(sample, self._now()) + (lead if config.timing.prepare_ahead else 0)
+            # is at the drive on time too: from the later of the estimate's sample and the sim
+            # clock when the estimate came, plus the wall time since (the clock this node has
+            # stands still while the plan is made: /clock waits behind it; and the first
+            # estimates after discovery can come late)
+            t_0 = config.timing.t_0
+            lead = round(controller.period / t_0) if config.timing.prepare_ahead else 0
+            waited = math.ceil((wall.perf_counter() - received) / t_0)
+            start = max(sample, self.clock_at_estimate) + waited + lead
         self.move = Move(config, controller, start, commanded=self.commanded)
         self.parameters = MeasuredParameters(self.config)
         self.next_instant = start
@@ -226,6 +233,7 @@ class ControllerNode(CraneNode):
             self.dropped_inputs += 1
             return
         self.estimate = (sample, state, received)
+        self.clock_at_estimate = self._now()
         if self.pending_goals and self._can_start_at(sample):
             goals, self.pending_goals = self.pending_goals, []
             for goal in goals:              # the first one accepted makes the others wait

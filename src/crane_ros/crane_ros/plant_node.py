@@ -145,8 +145,11 @@ class PlantNode(CraneNode):
                 self._advance(self.samples_per_command)
                 self.waiting_since = wall.monotonic()
         else:
-            self.lateness.add(instant, 1e3 * (wall.monotonic() - self.started)
-                              - 1e3 * instant * self.config.timing.t_0)
+            late_ms = 1e3 * (wall.monotonic() - self.started - instant * self.config.timing.t_0)
+            self.lateness.add(instant, late_ms)
+            if late_ms > 0.0:
+                self.get_logger().warn(f'the command for sample {instant} came {late_ms:.1f} ms '
+                                       'after its instant', throttle_duration_sec=1.0)
             self.commands.add(instant, value)
             self.last_command_sample = self.crane.sample
             self._apply_due()               # a late command acts at once
