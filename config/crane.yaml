@@ -93,11 +93,11 @@ estimator:
 mpc:
   alpha: 0.01                # J = alpha E + (1 - alpha) max |theta|, eq. (27)
   # The QP solver: osqp (ADMM on the sparse QP) or daqp (dual active set on the QP condensed
-  # once per plant, crane_core/qp_condensed.py). daqp, because its worst periods are short:
-  # ./crane bench per period, median / p99 / max ms on a loaded 2-core machine, true state:
-  # osqp 0.73 / 10.9 / 25.0, daqp 0.51 / 1.5 / 22.8 (one outlier; next worst 4.9); sensors:
-  # osqp 0.86 / 18.2 / 56.4, daqp 0.51 / 1.06 / 4.7. J agrees within 2e-4; DAQP, exact,
-  # softens a few end-game periods by at most a tenth of a tolerance (terminal still met).
+  # once per plant, crane_core/qp_condensed.py). daqp, because it is faster and its worst
+  # periods are short: ./crane bench per period, median / p99 / max ms on this 2-core machine,
+  # true state: osqp 0.60 / 22 / 29, daqp 0.25 / 0.67 / 1.5; with sensors: osqp 1.37 / 28 /
+  # 29, daqp 0.29 / 0.75 / 1.5. DAQP, exact, softens a few end-game periods by at most a
+  # tenth of a tolerance (the terminal constraints are still met; README, the bench).
   solver: daqp
   # Penalty on changes of the acceleration between moves, sum (a(i) - a(i-1))^2, relative to
   # the scale of J at the move's alpha (crane_core/mpc_qp.py, smoothing_weight) [-]. The
@@ -111,9 +111,10 @@ mpc:
   constraint_penalty: 100.0
   tolerance: 1.0e-5          # OSQP absolute and relative tolerance (rows in tolerance units)
   max_iterations: 4000       # OSQP iterations per solve
-  # The bound on a period's work after the start: OSQP iterations of all its solves (hard
-  # try and soft). A period that reaches it applies the previous plan's move and is reported
-  # as such (./crane bench counts those periods and what they cost in J).
+  # The bound on a period's work after the start: the solver's iterations over all its
+  # solves (hard try and soft), not wall time, so that runs stay reproducible. A period that
+  # reaches it applies the previous plan's move and is counted (./crane bench counts those
+  # periods and what they cost in J; DAQP takes at most 162 a period, OSQP 2225).
   period_iterations: 2500
   plan_iterations: 30        # convexification rounds at the start of a move
   plan_tolerance: 1.0e-6     # they stop when no planned speed moves by more [m/s]

@@ -317,6 +317,10 @@ def disk_full(bench: Bench) -> Outcome:
         room = written + 4096                     # the next flushes outgrow it
         resource.prlimit(recorder, resource.RLIMIT_FSIZE, (room, room))
         metrics, _ = graph.run_move()
+        # the recorder writes every flush_period: the move may end before the write that
+        # outgrows the limit
+        graph.monitor.wait_until(lambda: graph.monitor.last_error('crane_recorder'),
+                                 WATCH_S, graph.check_alive)
         problem = graph.recording_problem() or ''
     completes(outcome, metrics)
     outcome.check('an ERROR names the bag file and the reason', problem or 'none',
