@@ -95,8 +95,8 @@ mpc:
   # The QP solver: osqp (ADMM on the sparse QP) or daqp (dual active set on the QP condensed
   # once per plant, crane_core/qp_condensed.py). daqp, because it is faster and its worst
   # periods are short: ./crane bench per period, median / p99 / max ms on this 2-core machine,
-  # true state: osqp 0.60 / 22 / 29, daqp 0.25 / 0.67 / 1.5; with sensors: osqp 1.37 / 28 /
-  # 29, daqp 0.29 / 0.75 / 1.5. DAQP, exact, softens a few end-game periods by at most a
+  # true state: osqp 0.60 / 22 / 29, daqp 0.26 / 0.74 / 1.0; with sensors: osqp 1.38 / 28 /
+  # 29, daqp 0.29 / 0.78 / 1.0. DAQP, exact, softens a few end-game periods by at most a
   # tenth of a tolerance (the terminal constraints are still met; README, the bench).
   solver: daqp
   # Penalty on changes of the acceleration between moves, sum (a(i) - a(i-1))^2, relative to

@@ -241,9 +241,10 @@ class ShrinkingHorizonQp:
     def condensed_horizon(self, before: CondensedHorizon | None = None) -> CondensedHorizon:
         """Condense the scaled QP (P's values without the per-period dissipation) for DAQP.
 
-        Each period's pattern, hard and soft, is built here (which rows pin or bound does not
-        depend on the measured state or the applied moves), or, after a parameter step, taken
-        from the horizon ``before`` it with this plant's values.
+        Each period's pattern of the hard try is built here (which rows pin or bound does not
+        depend on the measured state or the applied moves), a soft one when a period first
+        needs it; after a parameter step they are taken from the horizon ``before`` it with
+        this plant's values.
         """
         reference = self._p_pattern.copy()
         reference.data = self._p_base * self._p_scale
@@ -252,10 +253,9 @@ class ShrinkingHorizonQp:
             horizon.take_patterns(before)
             return horizon
         state, applied = np.zeros(4), np.zeros(self.moves)
-        for k in range(self.moves):
-            for soft in (False, True):
-                low, high = self.bounds(k, state, applied, soft)
-                horizon.prepare(k, low * self._row_scale, high * self._row_scale)
+        for k in range(self.moves):        # the soft ones, seldom needed, when they are
+            low, high = self.bounds(k, state, applied, False)
+            horizon.prepare(k, low * self._row_scale, high * self._row_scale)
         return horizon
 
     @property

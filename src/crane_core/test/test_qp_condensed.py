@@ -110,16 +110,21 @@ def test_after_a_parameter_step_the_kept_patterns_condense_as_new_ones(base_conf
     mpc = EnergySwingMpc(config)
     mpc.start((0.0, 0.0, 0.0, 0.0))
     qp = mpc.qp
-    before = qp.condensed_horizon()
+    periods = (0, 20, config.control_moves - 2)
+    applied = np.full(config.control_moves, 0.01)
+    before = qp.condensed_horizon()                 # the hard tries' patterns
+    for k in periods:                               # and a few soft ones, as a move needs them
+        low, high = qp.bounds(k, np.zeros(4), applied, True)
+        before.prepare(k, low * qp.row_scale, high * qp.row_scale)
     qp.set_plant(replace(config.plant, l=1.0, m=1.5))
     kept, fresh = qp.condensed_horizon(before=before), qp.condensed_horizon()
-    assert len(kept._patterns) == len(fresh._patterns) == 2 * config.control_moves
+    assert len(kept._patterns) == config.control_moves + len(periods)
     state = np.array([-0.3, 0.05, 0.01, -0.02])
     speeds = np.full(config.control_moves + 1, 0.05)
-    for k in (0, 20, config.control_moves - 2):
+    for k in periods:
         for soft in (False, True):
             p_data, q = qp.energy_terms(k, speeds, mpc._friction)
-            low, high = qp.bounds(k, state, np.full(config.control_moves, 0.01), soft)
+            low, high = qp.bounds(k, state, applied, soft)
             low, high = low * qp.row_scale, high * qp.row_scale
             p_data, q = p_data * qp._p_scale, q * qp.variable_scale
             ours, theirs = (h.condense(k, p_data, q, low, high) for h in (kept, fresh))
