@@ -99,7 +99,7 @@ class Move:
         self.controller.update_plant(plant)
         self.commanded.update_plant(plant)
 
-    def predicted(self, state: Sequence[float], observed_at: int, instant: int):
+    def _predicted(self, state: Sequence[float], observed_at: int, instant: int):
         """Return ``state`` of plant sample ``observed_at`` predicted to ``instant`` by (14)."""
         if instant == observed_at:
             return state
@@ -132,7 +132,7 @@ class Move:
         fault = self.supervisor.fault(state) if self.supervisor else None
         if fault is not None:
             self.stop(f'supervisor: {fault}', state[1])
-        state = self.predicted(state, instant if observed_at is None else observed_at, instant)
+        state = self._predicted(state, instant if observed_at is None else observed_at, instant)
         value = math.nan
         if self.stopping is None:
             try:

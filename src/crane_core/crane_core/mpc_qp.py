@@ -430,11 +430,13 @@ class ShrinkingHorizonQp:
                                       min(self.config.mpc.max_iterations, iteration_bound))
             z, status, iterations, seconds = (result.z, result.status, result.iterations,
                                               result.seconds)
-            objective = np.inf if z is None else self._objective(p_scaled, q_scaled, z)
+            objective = None                # computed only when the QP is recorded
         else:
             z, status, iterations, seconds, objective = self._solve_osqp(
                 moves_left, p_scaled, q_scaled, low, high, warm, soft, iteration_bound)
         if self.qp_log is not None:
+            if objective is None:
+                objective = np.inf if z is None else self._objective(p_scaled, q_scaled, z)
             p_upper = self._p_pattern.copy()
             p_upper.data = p_scaled
             self.qp_log.append(RecordedQp(p_upper, q_scaled, self._a, low, high, objective,

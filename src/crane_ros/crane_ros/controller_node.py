@@ -199,7 +199,7 @@ class ControllerNode(CraneNode):
             self._command(self.next_instant, state, sample, received)
         self.handled_estimate = sample
 
-    def samples_per_instant(self) -> int:
+    def _samples_per_instant(self) -> int:
         """Plant samples between two command instants of the lockstep plant."""
         return round(self.command_period / self.config.timing.t_0)
 
@@ -222,7 +222,7 @@ class ControllerNode(CraneNode):
         """
         if self.mode != 'lockstep':
             return True
-        return sample % self.samples_per_instant() == 0 and sample not in self.published
+        return sample % self._samples_per_instant() == 0 and sample not in self.published
 
     # -- commands --------------------------------------------------------------------------
     def _on_estimate(self, message: JointState) -> None:
@@ -245,7 +245,9 @@ class ControllerNode(CraneNode):
         if self.pending_goals and self.mode == 'lockstep':
             return                      # leave the next instant unanswered: the goal starts there
         if self.mode == 'lockstep' and sample == self.next_instant:
-            self._catch_up(sample, state, received)          # a goal was rejected there
+            # the plant waits at an instant not yet answered: every one in the zero-delay
+            # setting, prepared ahead only the one left for a goal that was then rejected
+            self._catch_up(sample, state, received)
             return
         instant = self._instant_due(sample)
         if instant is not None:
@@ -318,10 +320,11 @@ class ControllerNode(CraneNode):
         for old in sorted(self.published)[:-2]:
             del self.published[old]
         self.latency_ms = 1e3 * (wall.perf_counter() - received)
-        if self.mode == 'realtime' and self._now() > instant:
+        sent = self._now()
+        if self.mode == 'realtime' and sent > instant:
             self.deadline_misses += 1
             self.get_logger().warn(f'deadline missed: the command for sample {instant} was '
-                                   f'sent at sample {self._now()}', throttle_duration_sec=5.0)
+                                   f'sent at sample {sent}', throttle_duration_sec=5.0)
         self.next_instant = instant + self.move.samples_per_command
         self._publish_plan(stamp)
         self._publish_step_health(stamp)

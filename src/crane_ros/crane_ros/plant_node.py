@@ -15,11 +15,12 @@ in ``StampedCommands``; one that comes late acts at once) and holds it until the
 ``mode: lockstep``: time stands at each command instant until the command stamped with it
 has arrived, then the plant advances one command period: runs are deterministic and faster
 than real time. ``mode: realtime``: the plant keeps pace with a steady wall clock, and each
-move's metrics carry how late its commands came (``command_lateness_ms``, ``late_commands``,
-``CommandLateness``). Either way the drive watches its commands as a real one does: none for
-``command_timeout`` of sim time (realtime), or none at a command instant for
-``lockstep_command_timeout`` of wall time (lockstep: a dead controller), and it brakes the
-trolley to rest within a_max and holds it (``SimulatedCrane.quick_stop``).
+move's metrics carry how late its commands came (``command_lateness_p50_ms``, ``_p99_ms``,
+``_max_ms`` and ``late_commands``, from ``CommandLateness``). Either way the drive watches
+its commands as a real one does: none for ``command_timeout`` of sim time (realtime), or
+none at a command instant for ``lockstep_command_timeout`` of wall time (lockstep: a dead
+controller), and it brakes the trolley to rest within a_max and holds it
+(``SimulatedCrane.quick_stop``).
 
 No reader can hold the plant back: ``state`` keeps the last samples for a reader that lags
 (STATE_QOS), and a reader that falls further behind, or dies, loses samples, not the crane.
