@@ -12,6 +12,7 @@
 
   <exec_depend>crane_bag</exec_depend>
   <exec_depend>crane_core</exec_depend>
+  <exec_depend>crane_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
