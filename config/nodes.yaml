@@ -10,6 +10,9 @@
 /**/crane_controller:
   ros__parameters:
     estimate_timeout: 0.3     # realtime: no estimate for this long triggers a safe stop [s]
+    # The tunables named as config/crane.yaml keys (limits.a_max, baselines.e2_kp, mpc.solver,
+    # ...; README, Tuning a running crane) default to the loaded configuration's values;
+    # set here, they change this node's only (a run's --set changes every node's).
 /**/crane_recorder:
   ros__parameters:
     compression: zstd         # MCAP chunk compression: zstd, lz4 or none

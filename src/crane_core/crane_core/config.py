@@ -25,12 +25,46 @@ class ConfigError(ValueError):
         self.reason = reason
 
 
-def _positive(value: float) -> str | None:
-    return None if value > 0.0 else 'must be > 0'
+@dataclass(frozen=True)
+class Interval:
+    """A key's allowed values, from ``low`` to ``high`` (open ends where said).
+
+    The one place a range is written: the load checks it, and a node's ROS parameter of the
+    key takes its descriptor range from it (``crane_ros.parameters``).
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    text: str = ''              # the range in words, where numbers say it badly (pi/2)
+
+    def __call__(self, value: float) -> str | None:
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return None if above and below else f'must be {self.said()}'
+
+    def said(self) -> str:
+        if self.text:
+            return self.text
+        if self.high == math.inf:
+            return f'{">" if self.low_open else ">="} {self.low:g}'
+        return (f'in {"(" if self.low_open else "["}{self.low:g}, {self.high:g}'
+                f'{")" if self.high_open else "]"}')
 
 
-def _non_negative(value: float) -> str | None:
-    return None if value >= 0.0 else 'must be >= 0'
+@dataclass(frozen=True)
+class Choice:
+    """A key that takes one of a few names."""
+
+    options: tuple[str, ...]
+
+    def __call__(self, value: str) -> str | None:
+        return None if value in self.options else f'must be one of {self.options}'
+
+
+_positive = Interval(0.0, low_open=True)
+_non_negative = Interval(0.0)
 
 
 def _check(rule=None, kind: type = float):
@@ -68,9 +102,9 @@ class Limits:
 
     v_max: float = _check(_positive)
     a_max: float = _check(_positive)
-    theta_max: float = _check(lambda v: None if 0.0 < v < math.pi / 2 else 'must be in (0, pi/2)')
+    theta_max: float = _check(Interval(0.0, math.pi / 2, True, True, 'in (0, pi/2)'))
     # the supervisor stops a move whose speed or swing passes trip_factor x v_max or theta_max
-    trip_factor: float = _check(lambda v: None if v >= 1.0 else 'must be >= 1')
+    trip_factor: float = _check(Interval(1.0))
 
 
 @dataclass(frozen=True)
@@ -108,8 +142,7 @@ DISTURBANCE_KINDS = ('none', 'random', 'impulse', 'sine')
 class DisturbanceConfig:
     """Force disturbance d(t) of eq. (3), acting on the trolley inside a time window."""
 
-    kind: str = _check(
-        lambda v: None if v in DISTURBANCE_KINDS else f'must be one of {DISTURBANCE_KINDS}', str)
+    kind: str = _check(Choice(DISTURBANCE_KINDS), str)
     window_start: float = _check(_non_negative)
     window_end: float = _check(_non_negative)
     random_amplitude: float = _check(_non_negative)
@@ -151,15 +184,13 @@ PARAMETER_KNOWLEDGE = ('measured', 'unknown')
 class SensingConfig:
     """What the drive and the controllers learn of the plant while it runs (``sensing``)."""
 
-    parameter_changes: str = _check(
-        lambda v: None if v in PARAMETER_KNOWLEDGE else f'must be one of {PARAMETER_KNOWLEDGE}',
-        str)
+    parameter_changes: str = _check(Choice(PARAMETER_KNOWLEDGE), str)
     ideal: bool = _check(kind=bool)
     period: float = _check(_positive)
     delay: float = _check(_non_negative)
     encoder_resolution: float = _check(_positive)
     swing_noise: float = _check(_positive)
-    dropout: float = _check(lambda v: None if 0.0 <= v < 1.0 else 'must be in [0, 1)')
+    dropout: float = _check(Interval(0.0, 1.0, high_open=True))
     outage_start: float = _check(_non_negative)
     outage_duration: float = _check(_non_negative)
     seed: int = _check(_non_negative, int)
@@ -180,9 +211,8 @@ MPC_SOLVERS = ('osqp', 'daqp')
 class MpcConfig:
     """Weights and solver settings of the MPC (Sec. 4) and of the open-loop plan."""
 
-    alpha: float = _check(lambda v: None if 0.0 <= v <= 1.0 else 'must be in [0, 1]')
-    solver: str = _check(
-        lambda v: None if v in MPC_SOLVERS else f'must be one of {MPC_SOLVERS}', str)
+    alpha: float = _check(Interval(0.0, 1.0))
+    solver: str = _check(Choice(MPC_SOLVERS), str)
     smoothing_weight: float = _check(_non_negative)
     terminal_penalty: float = _check(_positive)
     constraint_penalty: float = _check(_positive)
@@ -417,7 +447,8 @@ _PAIRED_RULES = (
 )
 
 
-def _value(config: CraneConfig, dotted: str) -> Any:
+def config_value(config: CraneConfig, dotted: str) -> Any:
+    """Return the value of the key ``section.key`` of ``config``."""
     section, _, key = dotted.partition('.')
     return getattr(getattr(config, section), key)
 
@@ -429,7 +460,7 @@ def _check_consistency(config: CraneConfig, layers: _Layers) -> None:
     and where that came from, rather than the base file's residual_window that it is short.
     """
     for keys, agree, reasons in _PAIRED_RULES:
-        values = [_value(config, key) for key in keys]
+        values = [config_value(config, key) for key in keys]
         if agree(*values):
             continue
         blamed = keys.index(layers.last_set(*keys))
@@ -497,7 +528,7 @@ def _check_model(config: CraneConfig, layers: _Layers, keyed_steps) -> None:
         (l_key, rope), (g_key, gravity) = symbols['l'], symbols['g']
         frequency = math.sqrt(gravity / rope)
         for period_key in CONTROL_PERIODS:
-            period = _value(config, period_key)
+            period = config_value(config, period_key)
             if frequency * period >= math.pi:
                 raise _disagreement(
                     layers, {l_key: rope, g_key: gravity, period_key: period},
@@ -542,24 +573,61 @@ def read_yaml(path: Path, loader: type = yaml.SafeLoader) -> Any:
         raise ConfigError(str(path), '<file>', f'is not valid YAML: {what}{where}') from None
 
 
-def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
-                overrides: Sequence[str] = ()) -> CraneConfig:
-    """Load the base file, apply overlay files in order, then ``section.key=value`` overrides."""
-    layers = _Layers()
-    layers.merge(read_yaml(Path(base)), str(base))
+def read_config_documents(base: str | Path, overlays: Sequence[str | Path] = ()) -> list:
+    """Read the base file and the overlay files: [(document, source)] in layering order."""
+    documents = [(read_yaml(Path(base)), str(base))]
     for overlay in overlays:
         document = read_yaml(Path(overlay))
         if document is not None:
-            layers.merge(document, str(overlay))
+            documents.append((document, str(overlay)))
+    return documents
+
+
+def build_config(documents: Sequence[tuple[Any, str]], overrides: Sequence[str] = (),
+                 values: Mapping[str, Any] | None = None, values_source: str = '') -> CraneConfig:
+    """Build and check the configuration: the documents in order, the overrides, ``values``.
+
+    ``values`` (dotted key -> value) come last, from ``values_source``: a node's ROS
+    parameters, checked by the same rules as a file, an error blaming them first.
+    """
+    layers = _Layers()
+    for document, source in documents:
+        layers.merge(document, source)
     for text in overrides:
         dotted, value = parse_override(text)
         section = dotted.partition('.')[0]
         if section not in _SECTIONS and section not in _LIST_SECTIONS:
             raise ConfigError('--set', dotted, 'unknown section')
         layers.set(dotted, value, '--set')
+    for dotted, value in (values or {}).items():
+        layers.set(dotted, value, values_source)
     sections = {name: _build_section(layers, name) for name in _SECTIONS}
     keyed_steps = _build_changes(layers)
     config = CraneConfig(changes=tuple(step for _, step in keyed_steps), **sections)
     _check_consistency(config, layers)
     _check_model(config, layers, keyed_steps)
     return config
+
+
+def load_config(base: str | Path, overlays: Sequence[str | Path] = (),
+                overrides: Sequence[str] = ()) -> CraneConfig:
+    """Load the base file, apply overlay files in order, then ``section.key=value`` overrides."""
+    return build_config(read_config_documents(base, overlays), overrides)
+
+
+def key_rule(dotted: str) -> tuple[type, Any]:
+    """Return the type of the key ``section.key`` and its rule (Interval, Choice or None)."""
+    section, _, key = dotted.partition('.')
+    spec = next(spec for spec in fields(_SECTIONS[section]) if spec.name == key)
+    return spec.metadata['kind'], spec.metadata['rule']
+
+
+def key_problem(dotted: str, value: Any) -> str | None:
+    """Say why the key ``section.key`` cannot take ``value`` on its own, or None."""
+    kind, rule = key_rule(dotted)
+    try:
+        value = _typed(value, kind, '', dotted)
+    except ConfigError as error:
+        return error.reason
+    reason = rule(value) if rule else None
+    return f'{reason}, got {value!r}' if reason else None

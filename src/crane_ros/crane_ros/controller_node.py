@@ -11,8 +11,9 @@ move's start, target, duration and alpha; ERROR rejected with the reason) and he
 A goal the controller cannot do within the limits is rejected with the reason
 (``start_controller``) and the crane stays where it is. The move itself is a
 ``crane_core.move.Move``: commands limited, the move stopped (braked to rest within a_max)
-when the crane leaves the limits or the controller fails. ``controller_type`` and ``alpha``
-may change while no move runs. Commands are stamped with the instant they are for. With
+when the crane leaves the limits or the controller fails. ``controller_type``, ``alpha`` and
+the config's tunables (``limits.a_max``, gains, ...), checked by its rules, may change while
+no move runs (for the next goal). Commands are stamped with the instant they are for. With
 ``timing.prepare_ahead`` the command for an instant is computed from the first estimate at or
 after the instant before it, predicted to its instant (the Move does it), so that it is at the
 drive before its instant; otherwise (the paper's zero-delay setting) from the first estimate
@@ -34,13 +35,14 @@ from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from crane_core.config import ConfigError
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Command, Move
 from crane_core.prediction import CommandedAccelerations
 from crane_core.registry import CONTROLLER_NAMES, make_controller, start_controller
 from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_of, JOINTS,
                                 LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS, SampleClock)
-from crane_ros.runtime import (CraneNode, declare, load_crane_config, main_for,
+from crane_ros.runtime import (ConfigParameters, CraneNode, declare, main_for,
                                MeasuredParameters, steady_clock)
 
 MAX_PENDING_GOALS = 16     # goals that wait for an estimate; more are refused (a flood)
@@ -52,7 +54,8 @@ class ControllerNode(CraneNode):
 
     def __init__(self):
         super().__init__(self.NAME)
-        self.config = load_crane_config(self)
+        self.tunables = ConfigParameters(self)       # limits, gains, MPC settings
+        self.config = self.tunables.config
         self.controller_type = declare(self, 'controller_type', 'mpc')
         self.alpha = declare(self, 'alpha', self.config.mpc.alpha)
         self.estimate_timeout = declare(self, 'estimate_timeout', 0.3)
@@ -106,6 +109,13 @@ class ControllerNode(CraneNode):
         return self.next_instant < move.end_sample
 
     def _check_parameters(self, parameters) -> SetParametersResult:
+        try:
+            config = self.tunables.changed(parameters)      # the next goal's configuration
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if config is not None and self._moving():
+            return SetParametersResult(successful=False,
+                                       reason='a move is running: set it when the move is over')
         for parameter in parameters:
             if parameter.name == 'controller_type':
                 if parameter.value not in CONTROLLER_NAMES:
@@ -123,6 +133,9 @@ class ControllerNode(CraneNode):
                 if self._moving():
                     return SetParametersResult(successful=False, reason='a move is running')
                 self.alpha = parameter.value
+            elif parameter.name == 'estimate_timeout':
+                self.estimate_timeout = parameter.value
+        self.config = config or self.config
         return SetParametersResult(successful=True)
 
     def _period_mismatch(self, name: str) -> str | None:

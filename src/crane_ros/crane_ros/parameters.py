@@ -20,18 +20,23 @@ from typing import Any, Iterator, Mapping
 import yaml
 
 from crane_bag.writer import COMPRESSIONS
-from crane_core.config import ConfigError, read_yaml
+from crane_core.config import Choice, ConfigError, Interval, key_problem, key_rule, read_yaml
 from crane_core.registry import CONTROLLER_NAMES
 
 MODES = ('lockstep', 'realtime')
 LAYOUT = 'NODE: {ros__parameters: {NAME: VALUE}}'
+INT64_MAX = 2 ** 63 - 1
 KIND_NAMES = {float: 'a floating-point number (with a point: 1.0, not 1)', int: 'a whole number',
               bool: 'true or false', str: 'a string', list: 'a list of strings'}
 
 
 @dataclass(frozen=True)
 class Spec:
-    """One parameter: its description, type (``list``: of strings), range or choices."""
+    """One parameter: its description, type (``list``: of strings), range or choices.
+
+    ``key``: the crane.yaml key whose rule checks the value (``config_spec``); a parameter
+    named as its key is that key of the node's configuration (``config_backed``).
+    """
 
     description: str
     kind: type
@@ -39,11 +44,14 @@ class Spec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    key: str = ''
 
     def problem(self, value: Any) -> str | None:
         """Say why a node would reject ``value`` (rclpy for its type and range), or None."""
         if not self.takes(value):
             return f'must be {KIND_NAMES[self.kind]}, got {value!r}'
+        if self.key:
+            return key_problem(self.key, value)
         if self.low is not None and not self.low <= value <= self.high:
             return f'must be in [{self.low}, {self.high}], got {value!r}'
         if self.choices and value not in self.choices:
@@ -56,6 +64,63 @@ class Spec:
             return isinstance(value, list) and all(isinstance(x, str) for x in value)
         return isinstance(value, self.kind) and isinstance(value, bool) == (self.kind is bool)
 
+
+def config_spec(key: str, description: str) -> Spec:
+    """Return a parameter checked as the crane.yaml key ``key``, by the key's rule.
+
+    Its type, range and choices are those of crane_core.config. The descriptor's range is
+    closed: a value at an open end passes rclpy and is then rejected by the rule, which the
+    description states.
+    """
+    kind, rule = key_rule(key)
+    low = high = None
+    if isinstance(rule, Interval):
+        low, high = rule.low, rule.high
+        if kind is int:
+            low, high = int(low) + rule.low_open, min(high, INT64_MAX)
+        description = f'{description}; must be {rule.said()}'
+    choices = rule.options if isinstance(rule, Choice) else ()
+    return Spec(description, kind, low, high, choices, key=key)
+
+
+def config_backed(node: str) -> tuple[str, ...]:
+    """Return the parameters of ``node`` that are keys of its configuration."""
+    return tuple(name for name, spec in NODE_PARAMETERS[node].items() if spec.key == name)
+
+
+# The controller's tunables that are crane.yaml keys, and why an engineer tunes them. Not
+# here, fixed for the run: the crane itself (plant, friction: the estimator and the drive
+# model it too, so it changes for every node at once, through the config or a measured
+# step), the periods (the plant and the estimator step at the controller's), the task (each
+# goal brings its own), sensing and the estimator's noise (other nodes).
+CONTROLLER_TUNABLES = {
+    'limits.v_max': 'trolley speed limit, eq. (7) [m/s]',
+    'limits.a_max': 'trolley acceleration limit, eq. (8) [m/s^2]',
+    'limits.theta_max': 'swing limit, eq. (8) [rad]',
+    'limits.trip_factor': 'a move whose speed or swing passes this x v_max or theta_max is '
+                          'stopped [-]',
+    'mpc.solver': 'the QP solver of the MPC (daqp or osqp)',
+    'mpc.smoothing_weight': 'penalty on acceleration changes, relative to J [-]: smoother '
+                            'commands for the drive',
+    'mpc.terminal_penalty': 'soft terminal constraints: penalty per unit of miss',
+    'mpc.constraint_penalty': 'soft speed and swing limits: penalty per unit of overrun',
+    'mpc.period_iterations': "bound on a period's solver iterations: the computer's speed",
+    **{f'baselines.{law}_{gain}': f'({number}) {label} law: {gain} gain [{unit}]'
+       for law, label, number, gains in (
+           ('e2', 'E^2', 33, (('kp', 'N/m'), ('kd', 'N s/m'), ('ke', '1/(kg J)'), ('kv', 'kg'))),
+           ('tke', 'TKE', 34, (('kp', 'N/m'), ('kd', 'N s/m'), ('ke', '-'), ('kv', '-'))),
+           ('eem', 'EEM', 35, (('kp', 'N/m'), ('kd', 'N s/m'), ('ka', 'm'))))
+       for gain, unit in gains},
+    **{f'baselines.lqr_{name}_weight': f'LQR weight on {what} [{unit}]'
+       for name, what, unit in (('position', 'p - p_d', '1/m^2'), ('speed', 'v', 's^2/m^2'),
+                                ('swing', 'theta', '1/rad^2'),
+                                ('swing_rate', 'omega', 's^2/rad^2'),
+                                ('integral', 'the integral of p - p_d', '1/(m s)^2'),
+                                ('input', 'the acceleration', 's^4/m^2'))},
+    'baselines.lqr_integral_zone': "the LQR's integral runs only within this of p_d [m]",
+    'baselines.shaping_accel': "ZV/ZVD trapezoid's acceleration [m/s^2]; above a_max, a_max",
+    'baselines.shaping_feedback_bandwidth': 'ZV/ZVD position feedback bandwidth [rad/s]',
+}
 
 # declared by every crane node (runtime.load_crane_config), and by rclpy on every node
 SHARED = {
@@ -95,13 +160,15 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
     'crane_controller': {
         'controller_type': Spec(f'the controller: one of {", ".join(CONTROLLER_NAMES)}', str,
                                 choices=CONTROLLER_NAMES),
-        'alpha': Spec('weight of energy against max swing in J, eq. (27)', float, 0.0, 1.0),
+        # the weight of the next goal (mpc.alpha is its default)
+        'alpha': config_spec('mpc.alpha', 'weight of energy against max swing in J, eq. (27)'),
         'estimate_timeout': Spec('realtime: no estimate received for this long stops the '
                                  'crane [s]', float, 0.001, 10.0),
         'mode': Spec('lockstep or realtime', str, choices=MODES, read_only=True),
         'command_period': Spec("the plant's period of the commands [s]: lockstep, a "
                                'controller_type of another period is refused', float, 1e-4,
                                10.0, read_only=True),
+        **{key: config_spec(key, text) for key, text in CONTROLLER_TUNABLES.items()},
     },
     'crane_recorder': {
         'topics': Spec('topics to record (relative or absolute)', list, read_only=True),

@@ -114,6 +114,9 @@ class PlantNode(CraneNode):
             if parameter.name in ('mode', 'command_input', 'command_period'):
                 return SetParametersResult(successful=False,
                                            reason=f'{parameter.name} is fixed at start')
+        for parameter in parameters:        # the watchdogs read them at each check
+            if parameter.name in ('command_timeout', 'lockstep_command_timeout'):
+                setattr(self, parameter.name, parameter.value)
         return SetParametersResult(successful=True)
 
     def _on_goal_status(self, status: DiagnosticStatus) -> None:

@@ -21,10 +21,12 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from crane_core.config import ConfigError, CraneConfig, load_config
+from crane_core.config import (build_config, config_value, ConfigError, CraneConfig,
+                               read_config_documents)
 from crane_core.plant import ParameterSchedule
 from crane_ros.messages import SampleClock
-from crane_ros.parameters import check_parameters_file, NODE_PARAMETERS, SHARED
+from crane_ros.parameters import (check_parameters_file, config_backed, NODE_PARAMETERS,
+                                  SHARED)
 
 SPIN_TIMEOUT_S = 0.1       # how soon a stop signal is seen
 MAX_AHEAD_S = 1.0          # a message stamped further ahead of the node's clock is dropped
@@ -127,15 +129,49 @@ def declare(node: Node, name: str, default):
     return value
 
 
+class ConfigParameters:
+    """A node's configuration, with its tunable keys (``limits.a_max``, ...) as parameters.
+
+    Every parameter of the node's table named as a crane.yaml key is declared with the loaded
+    configuration's value (file, scenario, overrides) as its default, so that a params file
+    and the config agree. A value from a params file, or set while the node runs, is checked
+    by building the configuration with it (crane_core.config's rules, every key together):
+    ``changed`` returns the new configuration, or raises the ConfigError with the reason.
+    """
+
+    def __init__(self, node: Node):
+        self._node = node
+        config_file = declare(node, 'config_file', '')
+        scenario = declare(node, 'scenario_file', '')
+        overrides = declare(node, 'overrides', [''])
+        if not config_file:
+            raise ConfigError('--ros-args', 'config_file', 'parameter is empty')
+        self._documents = read_config_documents(config_file, [scenario] if scenario else [])
+        self._overrides = [text for text in overrides if text]
+        loaded = build_config(self._documents, self._overrides)
+        self.keys = config_backed(node.NAME)
+        self.config = self._build({key: declare(node, key, config_value(loaded, key))
+                                   for key in self.keys}, '--ros-args')
+
+    def changed(self, parameters) -> CraneConfig | None:
+        """Return the configuration that setting ``parameters`` makes; None if it is unchanged.
+
+        The files are those read at the start (an edit since does not creep in).
+        """
+        values = {parameter.name: parameter.value for parameter in parameters
+                  if parameter.name in self.keys}
+        if not values:
+            return None
+        current = {key: self._node.get_parameter(key).value for key in self.keys}
+        return self._build({**current, **values}, 'set_parameters')
+
+    def _build(self, values: dict, source: str) -> CraneConfig:
+        return build_config(self._documents, self._overrides, values, source)
+
+
 def load_crane_config(node: Node) -> CraneConfig:
     """Declare the config-file parameters and load the core's typed config from them once."""
-    config_file = declare(node, 'config_file', '')
-    scenario = declare(node, 'scenario_file', '')
-    overrides = declare(node, 'overrides', [''])
-    if not config_file:
-        raise ConfigError('--ros-args', 'config_file', 'parameter is empty')
-    return load_config(config_file, [scenario] if scenario else [],
-                       [text for text in overrides if text])
+    return ConfigParameters(node).config
 
 
 def parameter_files(argv: list[str]) -> list[Path]:
