@@ -18,6 +18,8 @@ import time as wall
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, WrenchStamped
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.parameter import parameter_value_to_python
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -34,6 +36,7 @@ from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
 from crane_ros.messages import (accepted_move, EVERY_MEASUREMENT_QOS, LATCHED_QOS,
                                 RELIABLE_QOS, SampleClock, stamp_ns)
+from crane_ros.parameters import config_backed
 from crane_ros.topics import message_class, profile_from_dict
 
 CLOCK_TOPIC = '/clock'
@@ -182,6 +185,38 @@ def recorded_config(bag: Bag, overrides: list[str], out: Path) -> tuple[Path, Cr
     return path, config
 
 
+def recorded_controller_settings(bag: Bag) -> dict:
+    """Return what the recorded controller was set to before the first goal (name: value).
+
+    From ``/parameter_events``: its declared values and every change, in order, of
+    ``controller_type``, ``alpha`` and the configuration's tunables. The bag's configuration
+    is the run's start, so a re-run that ignored a set made before the goal would use the
+    old values; one made after the first goal cannot be re-run with one configuration, and
+    is a GraphError naming it.
+    """
+    topics = [t.name for t in bag.topics if t.name.endswith('parameter_events')]
+    goal_topics = [t.name for t in bag.topics if t.name.endswith('/goal')]
+    tunable = {'controller_type', 'alpha', *config_backed('crane_controller')}
+    settings, goal_seen = {}, False
+    for message in bag.messages(topics + goal_topics) if topics else ():
+        if message.topic in goal_topics:
+            goal_seen = True
+            continue
+        event = deserialize_message(message.data, ParameterEvent)
+        if not event.node.endswith('/crane_controller'):
+            continue
+        for parameter in [*event.new_parameters, *event.changed_parameters]:
+            if parameter.name not in tunable:
+                continue
+            value = parameter_value_to_python(parameter.value)
+            if goal_seen and settings.get(parameter.name) != value:
+                raise GraphError(f"{bag.path}: the controller's {parameter.name} was set to "
+                                 f'{value!r} after the first goal: a re-run replays every goal '
+                                 'with one configuration')
+            settings[parameter.name] = value
+    return settings
+
+
 class RerunDriver(SpunNode):
     """Feeds the recorded measurements and goal to the fresh nodes; collects their commands.
 
@@ -298,11 +333,16 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     if bag.custom_data.get('crane.mode', 'lockstep') != 'lockstep':
         raise GraphError('a re-run reproduces lockstep recordings; this bag was recorded in '
                          f'{bag.custom_data.get("crane.mode")} mode')
-    config_path, config = recorded_config(bag, overrides, out)
+    settings = recorded_controller_settings(bag)
+    if 'alpha' in settings:                     # the goal's weight: mpc.alpha in a re-run
+        settings['mpc.alpha'] = settings.pop('alpha')
+    recorded_sets = [f'{name}={value}' for name, value in settings.items()
+                     if name != 'controller_type']
+    config_path, config = recorded_config(bag, recorded_sets + overrides, out)
     domain = claim_domain(domain_id)
     options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
-                         controller=controller or bag.custom_data.get('crane.controller_type',
-                                                                      'mpc'),
+                         controller=controller or settings.get('controller_type')
+                         or bag.custom_data.get('crane.controller_type', 'mpc'),
                          mode='lockstep', out=out, domain_id=domain.domain_id)
     names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
              for suffix in ('/measurements', '/goal', '/cmd/accel', '/cmd/force')}
