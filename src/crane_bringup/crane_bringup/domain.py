@@ -55,17 +55,27 @@ def _holder(domain_id: int) -> str:
         return 'another process'
 
 
+def environment_domain(default: int | None = None) -> int | None:
+    """Return the ROS_DOMAIN_ID of the environment, ``default`` when it is unset.
+
+    GraphError when it is set but is no ROS domain id.
+    """
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return default
+    if not text.isdigit() or not 0 <= int(text) <= 232:
+        raise GraphError(f'ROS_DOMAIN_ID={text!r} is not a ROS domain id (0-232)')
+    return int(text)
+
+
 def claim_domain(requested: int | None = None) -> DomainClaim:
     """Claim ``requested``, else the environment's ROS_DOMAIN_ID, else a free domain.
 
     GraphError when the domain asked for is held by another graph, or when every one of
     AUTO_DOMAINS is.
     """
-    if requested is None and os.environ.get('ROS_DOMAIN_ID', '').strip():
-        text = os.environ['ROS_DOMAIN_ID'].strip()
-        if not text.isdigit() or not 0 <= int(text) <= 232:
-            raise GraphError(f'ROS_DOMAIN_ID={text!r} is not a ROS domain id (0-232)')
-        requested = int(text)
+    if requested is None:
+        requested = environment_domain()
     if requested is not None:
         lock = _try_lock(requested)
         if lock is None:

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time as wall
 
+from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 import numpy as np
 import yaml
 
@@ -35,6 +36,10 @@ from crane_ros.parameters import check_parameters_file
 NODES = ('plant_node', 'sensor_node', 'estimator_node', 'controller_node')
 CONTROLLER = 'controller_node'  # stopped first: at SIGINT it brings the crane to rest
 RECORDER = 'recorder_node'      # optional: the run goes on without it; stopped last
+# each process's console_script of crane_ros (setup.py), which is also its node's name
+EXECUTABLES = {'plant_node': 'crane_plant', 'sensor_node': 'crane_sensors',
+               'estimator_node': 'crane_estimator', 'controller_node': 'crane_controller',
+               RECORDER: 'crane_recorder'}
 STOP_WAIT_S = 5.0
 CONTROLLER_STOP_WAIT_S = 10.0   # its braking takes v / a_max (2 s from v_max) and a settling
 PR_SET_PDEATHSIG = 1            # prctl(2)
@@ -55,6 +60,7 @@ class RunOptions:
     domain_id: int | None = None    # None: the environment's ROS_DOMAIN_ID, or a free one
     bag: Path | None = None         # record the run into this bag directory
     namespace: str = ''             # the crane's namespace, as /crane1 ('': the root)
+    sim_time: bool = True           # the nodes but the plant take time from its /clock
 
     @property
     def nodes(self) -> tuple[str, ...]:
@@ -104,27 +110,56 @@ def _stop_with_parent() -> None:
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def node_executable(name: str) -> Path:
+    """Return the console_script of the process ``name`` where ``ros2 run crane_ros`` finds it.
+
+    That is PREFIX/lib/crane_ros/EXECUTABLE of the workspace sourced (install/setup.bash).
+    """
+    try:
+        prefix = Path(get_package_prefix('crane_ros'))
+    except PackageNotFoundError:
+        raise GraphError('crane_ros is not on AMENT_PREFIX_PATH: source install/setup.bash '
+                         '(./crane does it)') from None
+    executable = prefix / 'lib' / 'crane_ros' / EXECUTABLES[name]
+    if not executable.is_file():
+        raise GraphError(f'{executable} is missing: build the workspace (./crane help does)')
+    return executable
+
+
 class Processes:
-    """The node processes of one run, and their logs in DIR/logs/."""
+    """The node processes of a graph, and their logs in DIR/logs/.
+
+    Each is started by its executable, as ``ros2 run crane_ros EXECUTABLE --ros-args ...``
+    would; ``start`` starts one again after it died (its log goes on).
+    """
 
     def __init__(self, options: RunOptions, params: list[Path], environment: dict,
                  names: tuple[str, ...] | None = None):
+        self.options, self.params, self.environment = options, params, environment
         self.logs = options.out / 'logs'
         self.logs.mkdir(parents=True, exist_ok=True)
         self.running: dict[str, subprocess.Popen] = {}
         for name in names or options.nodes:
-            arguments = [sys.executable, '-m', f'crane_ros.{name}', '--ros-args']
-            for path in params:
-                arguments += ['--params-file', str(path)]
-            arguments += ['-p', f'use_sim_time:={"false" if name == "plant_node" else "true"}']
-            if options.namespace:
-                arguments += ['-r', f'__ns:={options.namespace}']
-            with (self.logs / f'{name}.log').open('w') as log:
-                # A process group of its own: Ctrl-C reaches only this process, which
-                # then stops the nodes one at a time
-                self.running[name] = subprocess.Popen(
-                    arguments, stdout=log, stderr=subprocess.STDOUT, env=environment,
-                    preexec_fn=_stop_with_parent, process_group=0)
+            self.start(name)
+
+    def start(self, name: str, parameters: tuple[str, ...] = ()) -> None:
+        """Start the node ``name``, with ``NAME:=VALUE`` parameters over the files' values."""
+        options = self.options
+        arguments = [str(node_executable(name)), '--ros-args']
+        for path in self.params:
+            arguments += ['--params-file', str(path)]
+        sim_time = options.sim_time and name != 'plant_node'
+        for parameter in (f'use_sim_time:={"true" if sim_time else "false"}', *parameters):
+            arguments += ['-p', parameter]
+        if options.namespace:
+            arguments += ['-r', f'__ns:={options.namespace}']
+        mode = 'a' if name in self.running else 'w'         # a restart: its log goes on
+        with (self.logs / f'{name}.log').open(mode) as log:
+            # A process group of its own: Ctrl-C reaches only this process, which
+            # then stops the nodes one at a time
+            self.running[name] = subprocess.Popen(
+                arguments, stdout=log, stderr=subprocess.STDOUT, env=self.environment,
+                preexec_fn=_stop_with_parent, process_group=0)
 
     def dead(self) -> list[str]:
         return [name for name, process in self.running.items() if process.poll() is not None]
@@ -146,12 +181,13 @@ class Processes:
         text = (self.logs / f'{name}.log').read_text().splitlines()
         return '\n'.join(text[-lines:])
 
-    def stop(self, after_controller=lambda: None) -> dict[str, int]:
+    def stop(self, after_controller=lambda: None, stopped=lambda name: None) -> dict[str, int]:
         """Stop the nodes one at a time; return their exit codes.
 
         The controller first: at SIGINT it brings the crane to rest before it exits. Then
         ``after_controller()`` (waiting for the crane to be at rest), then the others in start
-        order, the recorder last, so that it takes everything the others sent. Each gets
+        order, the recorder last, so that it takes everything the others sent; ``stopped(name)``
+        after each. Each gets
         SIGINT, then SIGTERM, then SIGKILL, STOP_WAIT_S apart. One at a time: Fast DDS 2.14
         can deadlock a node whose participant is being destroyed while it hears another
         participant's endpoints go away (seen with gdb: the main thread spins in
@@ -162,6 +198,7 @@ class Processes:
                                                            name == RECORDER)):
             self._stop(self.running[name],
                        CONTROLLER_STOP_WAIT_S if name == CONTROLLER else STOP_WAIT_S)
+            stopped(name)
             if name == CONTROLLER:
                 after_controller()
         return {name: process.returncode for name, process in self.running.items()}
@@ -223,6 +260,21 @@ def ros_environment(domain_id: int) -> dict:
     return environment
 
 
+def wait_at_rest(watch, config: CraneConfig, source: str) -> str | None:
+    """Wait (REST_WAIT_S at most) until ``watch``'s latest state has the trolley at rest.
+
+    ``watch`` is a SpunNode with ``latest_sample`` (-1: none yet) and ``latest_state()``;
+    return how the crane was left (at rest or still moving, where), None without a state.
+    """
+    if watch.latest_sample < 0:
+        return None
+    tolerance = config.metrics.velocity_tolerance
+    at_rest = watch.wait_for(lambda: abs(watch.latest_state()[1]) <= tolerance, REST_WAIT_S)
+    p, v, theta, _ = watch.latest_state()
+    return (f'{"at rest" if at_rest else "STILL MOVING"} at p = {p:.4g} m '
+            f'(v = {v:.3g} m/s, swing {theta:.3g} rad) when {source} stopped')
+
+
 class Graph:
     """The node processes of one run and the monitor that watches them (a context manager)."""
 
@@ -260,14 +312,8 @@ class Graph:
 
     def _wait_at_rest(self) -> None:
         """Wait (REST_WAIT_S at most) until the ground truth shows the trolley at rest."""
-        monitor, tolerance = self.monitor, self.config.metrics.velocity_tolerance
-        if 'plant_node' in self.processes.dead() or monitor.latest_sample < 0:
-            return
-        at_rest = monitor.wait_for(lambda: abs(monitor.latest_state()[1]) <= tolerance,
-                                   REST_WAIT_S)
-        p, v, theta, _ = monitor.latest_state()
-        self.rest = (f'{"at rest" if at_rest else "STILL MOVING"} at p = {p:.4g} m '
-                     f'(v = {v:.3g} m/s, swing {theta:.3g} rad) when the simulator stopped')
+        if 'plant_node' not in self.processes.dead():
+            self.rest = wait_at_rest(self.monitor, self.config, 'the simulator')
 
     def unclean_exits(self) -> dict[str, str]:
         """Return, for each node that did not exit 0 when stopped, how it ended and why."""
