@@ -290,6 +290,68 @@ def report_bag(bag: Path, problem: str | None) -> bool:
     return True
 
 
+def run_up(args: argparse.Namespace) -> int:
+    """``./crane up``: the node set as a service (crane_bringup/service.py)."""
+    from crane_bringup import orchestrate, service
+    bag = Path(args.record) if args.record else None
+    if bag is not None and bag.is_dir() and any(bag.iterdir()):
+        raise ConfigError('--record', args.record, 'has files: a bag is never written over')
+    options = orchestrate.RunOptions(
+        config_file=config_dir() / 'crane.yaml',
+        scenario_file=scenario_path(args.scenario) if args.scenario else None,
+        overrides=args.set, controller=args.controller, mode='realtime', out=Path(args.out),
+        bag=bag, namespace=valid_namespace(args.namespace), sim_time=not args.hardware)
+    try:
+        return service.up(options, load(args.scenario, args.set), config_dir() / 'nodes.yaml',
+                          args.hardware)
+    except orchestrate.GraphError as error:
+        print(f'crane: {error}', file=sys.stderr)
+        return 1
+
+
+def run_switch(args: argparse.Namespace) -> int:
+    from crane_bringup.service_clients import switch
+    return switch(args.name, valid_namespace(args.namespace))
+
+
+def run_status(args: argparse.Namespace) -> int:
+    from crane_bringup.service_clients import status
+    return status(valid_namespace(args.namespace))
+
+
+def up_destinations(args: argparse.Namespace) -> list[Destination]:
+    return [*out_destination(args),
+            *([Destination('--record', Path(args.record))] if args.record else [])]
+
+
+def add_service_commands(commands) -> None:
+    """``up``, and its clients ``switch`` and ``status``, on the shell's ROS_DOMAIN_ID."""
+    namespace_help = "the crane's namespace, as /crane1 (default: the root)"
+    up = commands.add_parser('up', help='start the node set and keep it up, restarting a node '
+                             'that dies, until SIGINT or SIGTERM (realtime)')
+    up.add_argument('--hardware', action='store_true', help='a real drive publishes '
+                    'measurements and takes the commands: no plant, no sensor node')
+    up.add_argument('--controller', choices=CONTROLLER_NAMES, default='mpc')
+    up.add_argument('--namespace', default='', help=namespace_help)
+    up.add_argument('--record', metavar='DIR', help='record into this bag directory (a '
+                    'restarted recorder into DIR_1, DIR_2, ...)')
+    up.add_argument('--scenario', help='a name in config/scenarios/ or a YAML file')
+    add_set_option(up)
+    up.add_argument('--out', default='out/up', help='output directory: the node logs, the '
+                    'parameters (default out/up)')
+    up.set_defaults(handler=run_up, alpha=None, destinations=up_destinations)
+    switch = commands.add_parser('switch', help="set the running controller's "
+                                 'controller_type (refused during a move)')
+    switch.add_argument('name', choices=CONTROLLER_NAMES, metavar='NAME',
+                        help=f'one of {", ".join(CONTROLLER_NAMES)}')
+    switch.add_argument('--namespace', default='', help=namespace_help)
+    switch.set_defaults(handler=run_switch, alpha=None)
+    status = commands.add_parser('status', help='the crane nodes up, their topics connected, '
+                                 'their last diagnostics; exit 1 if incomplete or in ERROR')
+    status.add_argument('--namespace', default='', help=namespace_help)
+    status.set_defaults(handler=run_status, alpha=None)
+
+
 def run_bag_info(args: argparse.Namespace) -> int:
     from crane_bag.reader import Bag, describe
     print(describe(Bag(Path(args.bag))))
@@ -651,6 +713,7 @@ def parser() -> argparse.ArgumentParser:
     soak.add_argument('--json', help='also write the results to this JSON file')
     soak.add_argument('--out', default='out/soak', help='output directory (the node logs)')
     soak.set_defaults(handler=run_soak, alpha=None, destinations=json_and_out)
+    add_service_commands(commands)
     tune = commands.add_parser('tune', help='tune the gains of the energy-based laws (33)-(35)')
     tune.add_argument('laws', nargs='*', type=energy_law, metavar='LAW',
                       help='e2, tke or eem (default: all three)')
