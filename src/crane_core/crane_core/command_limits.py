@@ -41,3 +41,25 @@ def rated_force(config: CraneConfig) -> float:
 def force_in_limits(force: float, config: CraneConfig) -> bool:
     """Say whether a force command [N] is finite and within ``rated_force``."""
     return math.isfinite(force) and abs(force) <= rated_force(config)
+
+
+class SpeedReference:
+    """The speed reference of a velocity-mode drive: the integral of the commanded accelerations.
+
+    ``cmd/velocity`` stamped t_k carries v_ref(t_k + period) = v_ref(t_k) + a_k period, the
+    speed the drive's reference ramps to, linearly, over the command's interval; a move's
+    reference starts at the estimated speed. Kept within +-v_max, and finite: a_k is a
+    limited command.
+    """
+
+    def __init__(self, speed: float, limits: Limits):
+        self._limits = limits
+        self.speed = self._clipped(speed)
+
+    def _clipped(self, speed: float) -> float:
+        return min(max(speed, -self._limits.v_max), self._limits.v_max)
+
+    def after(self, accel: float, period: float) -> float:
+        """Return the reference at the end of a ``period`` [s] commanded at ``accel``."""
+        self.speed = self._clipped(self.speed + accel * period)
+        return self.speed

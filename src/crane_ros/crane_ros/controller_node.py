@@ -2,8 +2,10 @@
 
 Subscribes ``estimate`` (sensor_msgs/JointState) and ``goal`` (trajectory_msgs/JointTrajectory:
 the last point's trolley position is the target p_d [m], its time_from_start the duration
-T [s]). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
-(geometry_msgs/WrenchStamped) every controller period, ``plan`` (JointTrajectory, the MPC's
+T [s]). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped), ``cmd/force``
+(geometry_msgs/WrenchStamped) and ``cmd/velocity`` (geometry_msgs/TwistStamped, for
+velocity-mode drives: twist.linear.x the speed reference for the END of the command's
+interval, ``SpeedReference``) every controller period, ``plan`` (JointTrajectory, the MPC's
 predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted with the
 move's start, target, duration and alpha; ERROR rejected with the reason) and health on
 ``/diagnostics``.
@@ -29,11 +31,12 @@ import math
 import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import AccelStamped, WrenchStamped
+from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from crane_core.command_limits import SpeedReference
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Command, Move
 from crane_core.prediction import CommandedAccelerations
@@ -80,6 +83,9 @@ class ControllerNode(CraneNode):
         self.latency_ms = 0.0           # of the latest command: estimate in, command out
         self.accel_publisher = self.create_publisher(AccelStamped, 'cmd/accel', RELIABLE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'cmd/force', RELIABLE_QOS)
+        self.velocity_publisher = self.create_publisher(TwistStamped, 'cmd/velocity',
+                                                        RELIABLE_QOS)
+        self.speed_reference: tuple[Move, SpeedReference] | None = None    # of the move
         self.plan_publisher = self.create_publisher(JointTrajectory, 'plan', RELIABLE_QOS)
         self.status_publisher = self.create_publisher(DiagnosticStatus, 'goal/status',
                                                       LATCHED_QOS)
@@ -330,15 +336,28 @@ class ControllerNode(CraneNode):
         self._publish_step_health(stamp)
 
     def _publish_command(self, stamp, command: Command) -> tuple:
+        """Publish the command for the interval from ``stamp``, in each drive's terms.
+
+        cmd/velocity carries the speed reference for the interval's end; a move's first one
+        is the estimated speed plus its first acceleration over the period.
+        """
         accel_message = AccelStamped()
         accel_message.header.stamp = stamp
         accel_message.accel.linear.x = command.accel
         force_message = WrenchStamped()
         force_message.header.stamp = stamp
         force_message.wrench.force.x = command.force
+        if self.speed_reference is None or self.speed_reference[0] is not self.move:
+            self.speed_reference = (self.move, SpeedReference(self.estimate[1][1],
+                                                              self.config.limits))
+        velocity_message = TwistStamped()
+        velocity_message.header.stamp = stamp
+        velocity_message.twist.linear.x = self.speed_reference[1].after(
+            command.accel, self.move.controller.period)
         self.accel_publisher.publish(accel_message)
         self.force_publisher.publish(force_message)
-        return accel_message, force_message
+        self.velocity_publisher.publish(velocity_message)
+        return accel_message, force_message, velocity_message
 
     def before_exit(self, executor) -> None:
         """Bring the crane to rest before the node goes, within a bounded time.

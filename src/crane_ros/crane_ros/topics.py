@@ -1,7 +1,8 @@
 """The topics a recorder takes by default, message types by name, QoS profiles in bags.
 
 ``RECORDED_BY_DEFAULT``: every crane topic (relative, so a namespace per crane works),
-``/clock``, ``/diagnostics`` and ``/parameter_events``.
+``/clock``, ``/diagnostics`` and ``/parameter_events``; ``RECORDED_IN_HARDWARE_MODE``: those
+but the simulator's own, which nothing publishes against a drive.
 """
 
 import importlib
@@ -12,8 +13,10 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 
 RECORDED_BY_DEFAULT = [
     'state', 'actuating_force', 'disturbance', 'measurements', 'estimate', 'cmd/accel',
-    'cmd/force', 'plan', 'goal', 'goal/status', 'move/metrics', '/clock', '/diagnostics',
-    '/parameter_events']
+    'cmd/force', 'cmd/velocity', 'plan', 'goal', 'goal/status', 'move/metrics', '/clock',
+    '/diagnostics', '/parameter_events']
+RECORDED_IN_HARDWARE_MODE = [topic for topic in RECORDED_BY_DEFAULT if topic not in (
+    'actuating_force', 'disturbance', 'move/metrics', '/clock')]
 RECORDER_DEPTH = 1000      # history of a best-effort recording subscription
 
 
