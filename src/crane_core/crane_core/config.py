@@ -355,6 +355,16 @@ def _typed(value: Any, kind: type, source: str, key: str) -> Any:
     return float(value)
 
 
+def _checked(spec, raw: Any, source: str, dotted: str) -> Any:
+    """Return the value of one field, typed and checked against its rule (ConfigError)."""
+    value = _typed(raw, spec.metadata['kind'], source, dotted)
+    rule = spec.metadata['rule']
+    reason = rule(value) if rule else None
+    if reason:
+        raise ConfigError(source, dotted, f'{reason}, got {value!r}')
+    return value
+
+
 def _build_section(layers: _Layers, section: str):
     cls = _SECTIONS[section]
     kwargs = {}
@@ -362,13 +372,30 @@ def _build_section(layers: _Layers, section: str):
         dotted = f'{section}.{spec.name}'
         if dotted not in layers.values:
             raise ConfigError(layers.source_of(section), dotted, 'missing')
-        source = layers.source_of(dotted)
-        value = _typed(layers.values[dotted], spec.metadata['kind'], source, dotted)
-        rule = spec.metadata['rule']
-        reason = rule(value) if rule else None
-        if reason:
-            raise ConfigError(source, dotted, f'{reason}, got {value!r}')
-        kwargs[spec.name] = value
+        kwargs[spec.name] = _checked(spec, layers.values[dotted], layers.source_of(dotted),
+                                     dotted)
+    return cls(**kwargs)
+
+
+def section_from(cls, body: Any, source: str, section: str):
+    """Build the section dataclass ``cls`` of another file from its mapping ``body``.
+
+    Every key checked as load_config checks crane.yaml's (type, rule; missing or unknown
+    keys named): config/drive_emulator.yaml reuses the plant's and the friction's sections.
+    """
+    if not isinstance(body, Mapping):
+        raise ConfigError(source, section, 'must be a mapping of keys')
+    names = [spec.name for spec in fields(cls)]
+    for key in body:
+        if key not in names:
+            raise ConfigError(source, f'{section}.{key}',
+                              f'unknown key (known: {", ".join(names)})')
+    kwargs = {}
+    for spec in fields(cls):
+        dotted = f'{section}.{spec.name}'
+        if spec.name not in body:
+            raise ConfigError(source, dotted, 'missing')
+        kwargs[spec.name] = _checked(spec, body[spec.name], source, dotted)
     return cls(**kwargs)
 
 

@@ -68,10 +68,12 @@ class StateEstimator:
 
     ``command(sample, accel)`` gives the acceleration commanded from a plant sample on;
     ``measure(m)`` predicts to the measurement's sample and updates with it; ``estimate(at)``
-    predicts, without changing the filter, to a later sample (compensating the delay).
+    predicts, without changing the filter, to a later sample (compensating the delay). It
+    starts at ``start_sample`` in ``start_state``, known to ``estimator.initial_std``.
     """
 
-    def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0)):
+    def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0),
+                 start_sample: int = 0):
         self._t_0 = config.timing.t_0
         sensing = config.sensing
         self._accel_noise = config.estimator.accel_noise
@@ -80,8 +82,8 @@ class StateEstimator:
         self._observe = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         self._x = np.array(start_state, dtype=float)
         self._covariance = np.eye(4) * config.estimator.initial_std**2
-        self._sample = 0
-        self._commands = CommandedAccelerations(self._t_0, config.plant)
+        self._sample = start_sample
+        self._commands = CommandedAccelerations(self._t_0, config.plant, (start_sample, 0.0))
         self.dropped = 0
 
     def update_plant(self, plant: PlantParams) -> None:

@@ -32,6 +32,10 @@ class StampedCommands:
         """Whether the next queued command is for ``sample`` (a lockstep plant's instant)."""
         return bool(self._queued) and self._queued[0][0] == sample
 
+    def next_instant(self) -> int | None:
+        """Return the instant of the next queued command, or None when none is queued."""
+        return self._queued[0][0] if self._queued else None
+
     def due(self, sample: int) -> float | None:
         """Take the commands due at ``sample``; return the latest of them, or None."""
         value = None

@@ -1,0 +1,312 @@
+"""A crane's drive as the stack meets it on real hardware: speed loop, crane, sensors, timeout.
+
+The reference implementation of the driver contract (README, "Connecting a real crane") and
+the test bench of hardware mode. It is independent of the simulator (``crane_core/plant.py``
+and its RK4): its own equations, its own fixed-step integrator and its own sensors, so that a
+move that lands here is a check of the stack, not of the model against itself.
+
+- The drive is in velocity mode, as most crane inverters are: a first-order speed loop
+  dv/dt = (v_ref - v) / tau follows the speed reference v_ref (the force it takes, friction
+  (4) included, is the drive's business and is only reported). A ``cmd/velocity`` command
+  stamped t_k with value x ramps v_ref linearly from where it is at t_k to x at
+  t_k + ``command_period``; a ``cmd/accel`` command (acceleration mode) ramps it at the
+  commanded rate until the next one. The ramp's rate is within a_max, v_ref within v_max.
+- The payload swings by eq. (2) under the trolley's acceleration; integrated by RK4 at
+  ``drive.step`` (1 ms), each step cut at the next event (a command's instant, a ramp's end,
+  an acquisition), so that every event happens at its exact instant.
+- No command received for ``command_timeout`` and the drive ramps v_ref to 0 within a_max,
+  then holds: the crane brakes to rest on its own when the controller dies.
+- The sensors sample at ``sensors.period`` (100 Hz) on the host clock's grid, each
+  acquisition jittered by up to ``stamp_jitter`` and sent up to ``send_delay`` after it,
+  lost (not sent) with probability ``dropout``; the encoder quantizes, the swing sensor is
+  noisy. Seeded: the same seed gives the same draws.
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from crane_core.config import (_check, _non_negative, _positive, ConfigError, FrictionParams,
+                               PlantParams, read_yaml, section_from)
+from crane_core.plant import actuating_force_for
+from crane_core.stamped_commands import StampedCommands
+
+COMMAND_INPUTS = ('velocity', 'acceleration')
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """The drive: its input, speed loop, limits, watchdog and integration step (``drive``)."""
+
+    command_input: str = _check(
+        lambda v: None if v in COMMAND_INPUTS else f'must be one of {COMMAND_INPUTS}', str)
+    command_period: float = _check(_positive)  # a velocity command's ramp lasts this [s]
+    tau: float = _check(_positive)             # speed loop time constant [s]
+    step: float = _check(_positive)            # RK4 step [s]
+    v_max: float = _check(_positive)           # [m/s]
+    a_max: float = _check(_positive)           # [m/s^2]
+    command_timeout: float = _check(_positive)  # [s]
+    command_window: float = _check(_positive)  # a stamp further from the host clock: dropped [s]
+    tick: float = _check(_positive)            # the node integrates and publishes this often [s]
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """The encoder, the swing sensor, their timing and the true-state topic (``sensors``)."""
+
+    period: float = _check(_positive)               # nominal acquisition period [s]
+    stamp_jitter: float = _check(_non_negative)     # acquisition: nominal +- this [s]
+    send_delay: float = _check(_non_negative)       # sent within this after acquisition [s]
+    dropout: float = _check(lambda v: None if 0.0 <= v < 1.0 else 'must be in [0, 1)')
+    encoder_resolution: float = _check(_positive)   # [m]
+    swing_noise: float = _check(_non_negative)      # standard deviation [rad]
+    state_period: float = _check(_positive)         # the true state on ``state`` [s]
+    seed: int = _check(_non_negative, int)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Everything the emulator needs: the crane, its friction, the drive, the sensors."""
+
+    plant: PlantParams
+    friction: FrictionParams
+    drive: DriveParams
+    sensors: SensorParams
+
+
+_SECTIONS = {'plant': PlantParams, 'friction': FrictionParams, 'drive': DriveParams,
+             'sensors': SensorParams}
+
+
+def load_drive_config(path: str | Path) -> DriveConfig:
+    """Read config/drive_emulator.yaml; a ConfigError names the file and the key."""
+    source = str(path)
+    document = read_yaml(Path(path))
+    if not isinstance(document, dict):
+        raise ConfigError(source, '<top level>', 'must be a mapping of sections')
+    for name in document:
+        if name not in _SECTIONS:
+            raise ConfigError(source, str(name),
+                              f'unknown section (known: {", ".join(_SECTIONS)})')
+    sections = {name: section_from(cls, document.get(name), source, name)
+                for name, cls in _SECTIONS.items()}
+    config = DriveConfig(**sections)
+    drive, sensors = config.drive, config.sensors
+    if drive.step >= drive.tau:
+        raise ConfigError(source, 'drive.step', f'must be below drive.tau = {drive.tau} s '
+                          f'(RK4 follows the speed loop), got {drive.step}')
+    if 2.0 * sensors.stamp_jitter >= sensors.period:
+        raise ConfigError(source, 'sensors.stamp_jitter', 'must be under half of '
+                          f'sensors.period = {sensors.period} s, got {sensors.stamp_jitter}')
+    return config
+
+
+State = tuple[float, float, float, float]
+
+
+class SpeedLoopCrane:
+    """The trolley under the speed loop and the payload of eq. (2), from ``time_ns`` on.
+
+    The speed reference runs on a ramp: ``reference`` now, changing at ``slope`` [m/s^2]
+    until ``ramp_end_ns``, where it is ``ramp_target`` and stays.
+    """
+
+    def __init__(self, config: DriveConfig, time_ns: int, position: float = 0.0):
+        self._plant, self._friction, self._drive = config.plant, config.friction, config.drive
+        self._step_ns = round(config.drive.step * NS)
+        self.time_ns = time_ns
+        self.state: State = (position, 0.0, 0.0, 0.0)
+        self.reference = 0.0
+        self.slope = 0.0
+        self.ramp_end_ns: int | None = None
+        self.ramp_target = 0.0
+
+    def ramp(self, target: float, duration_s: float | None) -> None:
+        """Ramp the reference to ``target`` within ``duration_s`` (None: at a_max), from now.
+
+        The rate is within a_max, the target within v_max; a shorter ramp than asked for
+        when a_max binds, a longer one never.
+        """
+        limit = self._drive.v_max
+        target = min(max(target, -limit), limit)
+        change = target - self.reference
+        a_max = self._drive.a_max
+        rate = a_max if duration_s is None else min(abs(change) / duration_s, a_max)
+        if change == 0.0 or rate == 0.0:
+            self.slope, self.ramp_end_ns = 0.0, None
+            return
+        if duration_s is not None and rate < abs(change) / duration_s:
+            target = self.reference + math.copysign(rate * duration_s, change)
+        self.slope = math.copysign(rate, change)
+        self.ramp_target = target
+        self.ramp_end_ns = self.time_ns + max(1, round(abs(target - self.reference) / rate * NS))
+
+    def accelerate(self, accel: float) -> None:
+        """Ramp the reference at ``accel`` [m/s^2] (within a_max) until it reaches v_max."""
+        accel = min(max(accel, -self._drive.a_max), self._drive.a_max)
+        if accel == 0.0:
+            self.slope, self.ramp_end_ns = 0.0, None
+            return
+        self.ramp(math.copysign(self._drive.v_max, accel),
+                  abs(math.copysign(self._drive.v_max, accel) - self.reference) / abs(accel))
+
+    def brake(self) -> None:
+        """Ramp the reference to 0 at a_max (the drive's own stop), then hold."""
+        self.ramp(0.0, None)
+
+    def _derivative(self, s: State, reference: float) -> State:
+        _, v, theta, omega = s
+        accel = (reference - v) / self._drive.tau                         # the speed loop
+        swing = -(math.cos(theta) * accel + self._plant.g * math.sin(theta)) / self._plant.l  # (2)
+        return v, accel, omega, swing
+
+    def _rk4(self, dt: float) -> None:
+        s, r = self.state, self.reference
+        half = 0.5 * dt
+        k1 = self._derivative(s, r)
+        k2 = self._derivative(tuple(x + half * k for x, k in zip(s, k1)), r + half * self.slope)
+        k3 = self._derivative(tuple(x + half * k for x, k in zip(s, k2)), r + half * self.slope)
+        k4 = self._derivative(tuple(x + dt * k for x, k in zip(s, k3)), r + dt * self.slope)
+        self.state = tuple(x + dt / 6.0 * (a + 2.0 * (b + c) + d)
+                           for x, a, b, c, d in zip(s, k1, k2, k3, k4))
+
+    def advance_to(self, time_ns: int) -> None:
+        """Integrate to ``time_ns``, steps cut at the ramp's end."""
+        while self.time_ns < time_ns:
+            end = min(time_ns, self.time_ns + self._step_ns)
+            if self.ramp_end_ns is not None:
+                end = min(end, self.ramp_end_ns)
+            dt = (end - self.time_ns) / NS
+            self._rk4(dt)
+            self.reference += self.slope * dt
+            self.time_ns = end
+            if end == self.ramp_end_ns:
+                self.reference, self.slope, self.ramp_end_ns = self.ramp_target, 0.0, None
+
+    def force(self) -> float:
+        """Return the force the speed loop exerts now, friction included [N], (10)-(12)."""
+        accel = (self.reference - self.state[1]) / self._drive.tau
+        return actuating_force_for(self.state, accel, self._plant, self._friction)
+
+
+class Reading(NamedTuple):
+    """A measurement: acquired at ``stamp_ns``, to be sent at ``send_ns`` (host clock)."""
+
+    stamp_ns: int
+    send_ns: int
+    position: float        # [m], quantized
+    swing: float           # [rad], noisy
+
+
+class TrueState(NamedTuple):
+    """The emulated crane's true state at ``stamp_ns``, and the drive's force [N]."""
+
+    stamp_ns: int
+    state: State
+    force: float
+
+
+def _next_on_grid(time_ns: int, period_ns: int) -> int:
+    return (time_ns // period_ns + 1) * period_ns
+
+
+class DriveEmulator:
+    """The drive's whole behaviour over host time: commands in, readings and true states out."""
+
+    def __init__(self, config: DriveConfig, now_ns: int, position: float = 0.0):
+        self.config = config
+        drive, sensors = config.drive, config.sensors
+        self.crane = SpeedLoopCrane(config, now_ns, position)
+        self._commands = StampedCommands()
+        self._period_ns = round(sensors.period * NS)
+        self._state_period_ns = round(sensors.state_period * NS)
+        self._timeout_ns = round(drive.command_timeout * NS)
+        self._window_ns = round(drive.command_window * NS)
+        self._random = np.random.default_rng(sensors.seed)
+        self._nominal_ns = _next_on_grid(now_ns, self._period_ns)
+        self._acquisition_ns, self._pending = self._schedule(self._nominal_ns)
+        self._next_state_ns = _next_on_grid(now_ns, self._state_period_ns)
+        self._outgoing: list[Reading] = []
+        self.last_command_ns: int | None = None     # when the latest command was received
+        self.braking = False                        # the command timeout's stop
+        self.timeouts = 0
+        self.dropouts = 0
+
+    def _schedule(self, nominal_ns: int) -> tuple[int, tuple[int, bool, float]]:
+        """Draw an acquisition's instant, send delay, loss and noise (always all four)."""
+        sensors = self.config.sensors
+        jitter, delay, lost, noise = self._random.random(3).tolist() + [self._random.normal()]
+        acquisition = nominal_ns + round((2.0 * jitter - 1.0) * sensors.stamp_jitter * NS)
+        return acquisition, (round(delay * sensors.send_delay * NS), lost < sensors.dropout,
+                             sensors.swing_noise * noise)
+
+    def command(self, stamp_ns: int, value: float, received_ns: int) -> str | None:
+        """Queue a command of the configured kind for ``stamp_ns``; None, or why it is refused."""
+        drive = self.config.drive
+        limit = drive.v_max if drive.command_input == 'velocity' else drive.a_max
+        if not math.isfinite(value) or abs(value) > limit * (1.0 + 1e-9):
+            return f'{value!r} is beyond the {drive.command_input} limit {limit}'
+        if abs(stamp_ns - received_ns) > self._window_ns:
+            return (f'stamped {(stamp_ns - received_ns) / NS:+.3f} s from the host clock, '
+                    f'beyond drive.command_window = {drive.command_window} s')
+        self._commands.add(max(stamp_ns, self.crane.time_ns), value)   # a late one acts now
+        self.last_command_ns = received_ns
+        self.braking = False
+        return None
+
+    def _apply(self, value: float) -> None:
+        if self.config.drive.command_input == 'velocity':
+            self.crane.ramp(value, self.config.drive.command_period)
+        else:
+            self.crane.accelerate(value)
+
+    def advance(self, now_ns: int) -> tuple[list[Reading], list[TrueState]]:
+        """Run to ``now_ns``; return the readings due to be sent by then, and the true states."""
+        states = []
+        while True:
+            events = [self._acquisition_ns, self._next_state_ns]
+            queued = self._commands.next_instant()
+            if queued is not None:
+                events.append(queued)
+            deadline = None
+            if self.last_command_ns is not None and not self.braking:
+                deadline = self.last_command_ns + self._timeout_ns
+                events.append(deadline)
+            event = min(events)
+            if event > now_ns:
+                break
+            self.crane.advance_to(max(event, self.crane.time_ns))
+            time = self.crane.time_ns
+            value = self._commands.due(time)
+            if value is not None:
+                self._apply(value)
+            if deadline is not None and time >= deadline:
+                self.braking = True         # what a dead controller left queued is dropped
+                self.timeouts += 1
+                self._commands = StampedCommands()
+                self.crane.brake()
+            if time >= self._acquisition_ns:
+                self._acquire()
+            if time >= self._next_state_ns:
+                states.append(TrueState(time, self.crane.state, self.crane.force()))
+                self._next_state_ns += self._state_period_ns
+        self.crane.advance_to(now_ns)
+        due = sorted(r for r in self._outgoing if r.send_ns <= now_ns)
+        self._outgoing = [r for r in self._outgoing if r.send_ns > now_ns]
+        return due, states
+
+    def _acquire(self) -> None:
+        delay, lost, noise = self._pending
+        if lost:
+            self.dropouts += 1
+        else:
+            p, _, theta, _ = self.crane.state
+            resolution = self.config.sensors.encoder_resolution
+            self._outgoing.append(Reading(self.crane.time_ns, self.crane.time_ns + delay,
+                                          resolution * round(p / resolution), theta + noise))
+        self._nominal_ns += self._period_ns
+        self._acquisition_ns, self._pending = self._schedule(self._nominal_ns)
