@@ -23,5 +23,6 @@ setup(
         'crane_estimator = crane_ros.estimator_node:main',
         'crane_controller = crane_ros.controller_node:main',
         'crane_recorder = crane_ros.recorder_node:main',
+        'crane_drive_emulator = crane_ros.drive_emulator_node:main',
     ]},
 )

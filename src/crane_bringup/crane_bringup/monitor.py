@@ -31,6 +31,11 @@ EXPECTED = {
     'state': (1, 2), 'measurements': (1, 1), 'estimate': (1, 2), 'cmd/accel': (1, 1),
     'goal': (1, 1), 'move/metrics': (1, 1),
 }
+# against a drive: its true state (the emulator's) for this monitor, no simulator topics
+HARDWARE_EXPECTED = {
+    'state': (1, 1), 'measurements': (1, 1), 'estimate': (1, 2), 'cmd/accel': (1, 1),
+    'goal': (1, 1),
+}
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 IDLE_SAMPLES = 10_000   # ground-truth samples kept before the first move (5 s)
 ERRORS_KEPT = 100       # per node, its latest distinct ERRORs on /diagnostics
@@ -120,9 +125,11 @@ class SpunNode:
 class Monitor(SpunNode):
     """Watches the graph from this process: readiness, the goal, the ground truth."""
 
-    def __init__(self, config: CraneConfig, recording: bool = False, namespace: str = ''):
+    def __init__(self, config: CraneConfig, recording: bool = False, namespace: str = '',
+                 expected: dict = EXPECTED):
         super().__init__('crane_run', namespace)     # the crane's topics are relative
         self.recording = recording      # wait for the recorder to take every topic
+        self.expected = expected        # topic -> (publishers, subscribers) to wait for
         self.clock = SampleClock(config.timing.t_0)
         self.samples_per_period = round(config.timing.t_c / config.timing.t_0)
         self.samples: dict[int, tuple] = {}        # sample -> (state, effort), see _forget
@@ -231,7 +238,7 @@ class Monitor(SpunNode):
 
     def missing_connections(self) -> list[str]:
         missing = []
-        for topic, (publishers, subscribers) in EXPECTED.items():
+        for topic, (publishers, subscribers) in self.expected.items():
             if self.node.count_publishers(topic) < publishers:
                 missing.append(f'a publisher of {topic}')
             if self.node.count_subscribers(topic) < subscribers:

@@ -31,8 +31,13 @@ from crane_core.metrics import partial_metrics
 from crane_core.registry import make_controller
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
 from crane_ros.parameters import check_parameters_file
+from crane_ros.topics import RECORDED_IN_HARDWARE_MODE
 
 NODES = ('plant_node', 'sensor_node', 'estimator_node', 'controller_node')
+# hardware mode: the drive (a real one, or the emulator) publishes measurements and takes
+# the commands, on the host clock
+HARDWARE_NODES = ('estimator_node', 'controller_node')
+DRIVE_EMULATOR = 'drive_emulator_node'
 CONTROLLER = 'controller_node'  # stopped first: at SIGINT it brings the crane to rest
 RECORDER = 'recorder_node'      # optional: the run goes on without it; stopped last
 STOP_WAIT_S = 5.0
@@ -55,10 +60,11 @@ class RunOptions:
     domain_id: int | None = None    # None: the environment's ROS_DOMAIN_ID, or a free one
     bag: Path | None = None         # record the run into this bag directory
     namespace: str = ''             # the crane's namespace, as /crane1 ('': the root)
+    hardware: bool = False          # against a drive's topics: no plant, no sensor node
 
     @property
     def nodes(self) -> tuple[str, ...]:
-        return NODES + ((RECORDER,) if self.bag else ())
+        return (HARDWARE_NODES if self.hardware else NODES) + ((RECORDER,) if self.bag else ())
 
 
 def node_key(name: str) -> str:
@@ -91,6 +97,8 @@ def params_file(options: RunOptions, config: CraneConfig) -> Path:
             'bag': str(options.bag.resolve()), 'mode': options.mode,
             'controller_type': options.controller,
             'config_yaml': yaml.safe_dump(config_document(config), sort_keys=False)}
+        if options.hardware:
+            nodes['crane_recorder']['topics'] = RECORDED_IN_HARDWARE_MODE
     document = {'/**': {'ros__parameters': shared},
                 **{node_key(name): {'ros__parameters': values} for name, values in nodes.items()}}
     path = options.out / 'params.yaml'
@@ -116,7 +124,8 @@ class Processes:
             arguments = [sys.executable, '-m', f'crane_ros.{name}', '--ros-args']
             for path in params:
                 arguments += ['--params-file', str(path)]
-            arguments += ['-p', f'use_sim_time:={"false" if name == "plant_node" else "true"}']
+            on_host_clock = options.hardware or name in ('plant_node', DRIVE_EMULATOR)
+            arguments += ['-p', f'use_sim_time:={"false" if on_host_clock else "true"}']
             if options.namespace:
                 arguments += ['-r', f'__ns:={options.namespace}']
             with (self.logs / f'{name}.log').open('w') as log:
@@ -223,16 +232,35 @@ def ros_environment(domain_id: int) -> dict:
     return environment
 
 
+def start_drive_emulator(options: RunOptions, drive_file: Path) -> Processes:
+    """Start the drive emulator (config ``drive_file``) on the graph's domain and namespace.
+
+    A process of its own, as a real crane's driver is: stop it after the graph, which brings
+    the crane to rest through it. The graph (``options.domain_id``) must be up already.
+    """
+    path = options.out / 'drive_params.yaml'
+    path.write_text(yaml.safe_dump({node_key('crane_drive'): {
+        'ros__parameters': {'drive_file': str(drive_file.resolve())}}}))
+    return Processes(options, [path], ros_environment(options.domain_id), (DRIVE_EMULATOR,))
+
+
 class Graph:
-    """The node processes of one run and the monitor that watches them (a context manager)."""
+    """The node processes of one run and the monitor that watches them (a context manager).
+
+    In hardware mode (``options.hardware``, realtime only) the estimator, the controller and
+    the recorder run on the host clock against a drive's topics.
+    """
 
     def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path):
+        if options.hardware and options.mode != 'realtime':
+            raise GraphError('hardware mode runs in realtime: a real drive cannot wait')
         check_parameters_file(nodes_yaml)       # a bad value stops the run before any node
         self.options, self.config = options, config
         self.domain = claim_domain(options.domain_id)
         options.domain_id = self.domain.domain_id
         os.environ.update(ros_environment(options.domain_id))
-        from crane_bringup.monitor import Monitor          # rclpy only for the graph commands
+        # rclpy only for the graph commands
+        from crane_bringup.monitor import EXPECTED, HARDWARE_EXPECTED, Monitor
         options.out.mkdir(parents=True, exist_ok=True)
         params = [nodes_yaml, params_file(options, config)]
         self.processes = Processes(options, params, ros_environment(options.domain_id))
@@ -243,7 +271,8 @@ class Graph:
         self.move_ended = False                   # the plant published the move's metrics
         self.rest: str | None = None              # how the crane was left at the stop
         self.monitor = Monitor(config, recording=options.bag is not None,
-                               namespace=options.namespace)
+                               namespace=options.namespace,
+                               expected=HARDWARE_EXPECTED if options.hardware else EXPECTED)
 
     def __enter__(self) -> 'Graph':
         return self

@@ -5,8 +5,11 @@ acquisition; NaN = lost) and ``cmd/accel`` (the commanded acceleration, the filt
 and publishes ``estimate`` (sensor_msgs/JointState, positions and velocities) for every
 measurement, predicted to the time it arrived (its stamp plus ``measurement_delay``); in
 lockstep runs only for the measurements that arrive at a command instant. It
-needs nothing of the simulator. A measurement that carries velocities is a full state (ideal
-sensing) and is passed through.
+needs nothing of the simulator. With ``sensing.ideal`` a measurement carries the velocities
+too, the full state, and is passed through; otherwise velocities (a drive's speed) are not
+used. On sim time the filter starts at time 0 at rest at the origin, as the simulated crane
+does; on the host clock (a real crane, use_sim_time false) at the first finite measurement,
+at rest where it says the crane is: epoch times are far from 0, and the crane anywhere.
 
 With ``wait_for_commands`` (lockstep runs) a measurement is held until the command for the
 interval it closes has arrived, so that the filter always predicts with the right input, and
@@ -15,6 +18,7 @@ otherwise with sensor-data QoS (best effort, REP 2003), as a real crane's would 
 """
 
 from collections import deque
+import math
 
 from geometry_msgs.msg import AccelStamped
 from sensor_msgs.msg import JointState
@@ -41,7 +45,8 @@ class EstimatorNode(CraneNode):
         self.wait_for_commands = declare(self, 'wait_for_commands', True)
         self.delay_samples = round(delay / t_0)
         self.samples_per_command = round(command_period / t_0)
-        self.filter = StateEstimator(self.config)
+        self.on_sim_time = self.get_parameter('use_sim_time').value
+        self.filter = StateEstimator(self.config) if self.on_sim_time else None
         self.parameters = MeasuredParameters(self.config)
         self.latest_command = -1
         self.last_sample = -1
@@ -55,6 +60,8 @@ class EstimatorNode(CraneNode):
         self.create_subscription(AccelStamped, 'cmd/accel', self._on_command, RELIABLE_QOS)
 
     def _on_command(self, message: AccelStamped) -> None:
+        if self.filter is None:
+            return                                  # no move runs before an estimate
         accel = message.accel.linear.x
         sample = self.clock.sample(message.header.stamp)
         if (not acceleration_in_limits(accel, self.config.limits)
@@ -67,11 +74,16 @@ class EstimatorNode(CraneNode):
 
     def _on_measurement(self, message: JointState) -> None:
         sample = self.clock.sample(message.header.stamp)
-        ideal = bool(message.velocity)               # ideal sensing: the state itself
+        ideal = self.config.sensing.ideal            # ideal sensing: the state itself
         reading = full_state(message) if ideal else measured_positions(message)
         if reading is None or self.stamp_impossible(sample, self.clock):
             self.health.count('dropped_inputs')
             return
+        if self.filter is None and not ideal:
+            if math.isnan(reading[0]):
+                return                              # lost: start from a reading
+            self.filter = StateEstimator(self.config, (reading[0], 0.0, reading[1], 0.0),
+                                         sample)
         if sample == self.last_sample and self.last_estimate is not None and not self.waiting:
             self.publisher.publish(self.last_estimate)     # a repeat: the graph is waiting
             return

@@ -103,6 +103,10 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
                                'controller_type of another period is refused', float, 1e-4,
                                10.0, read_only=True),
     },
+    'crane_drive': {
+        'drive_file': Spec('path of config/drive_emulator.yaml: the emulated drive, crane and '
+                           'sensors', str, read_only=True),
+    },
     'crane_recorder': {
         'topics': Spec('topics to record (relative or absolute)', list, read_only=True),
         'bag': Spec('the bag directory to write (must not exist, or be empty)', str,

@@ -1,0 +1,84 @@
+"""Hardware mode against the drive emulator: moves in a row, ``./crane bench --hardware``.
+
+The estimator and the controller run in hardware mode (host clock, realtime, no plant, no
+sensor node) against ``crane_drive``, the emulated velocity-mode drive in a process of its
+own (config/drive_emulator.yaml: 100 Hz best-effort measurements with jitter and dropouts,
+a speed loop of time constant tau). Moves go there and back, each from where the last one
+left the crane; each is judged on the emulator's true state at T + 1 s: the position error
+and the swing (target: within 5 mm and 2 mrad).
+"""
+
+from contextlib import contextmanager
+from pathlib import Path
+
+from crane_bringup.orchestrate import Graph, RunOptions, start_drive_emulator
+from crane_core.config import CraneConfig
+
+SETTLE_S = 1.0              # a move is judged this long after its T
+POSITION_TARGET_M = 5e-3
+SWING_TARGET_RAD = 2e-3
+
+
+@contextmanager
+def hardware_graph(options: RunOptions, config: CraneConfig, nodes_yaml: Path,
+                   drive_file: Path):
+    """Start the hardware-mode graph and the emulated drive; yield the connected graph.
+
+    The graph stops first (its controller brings the crane to rest through the drive),
+    then the drive.
+    """
+    drive = None
+    try:
+        with Graph(options, config, nodes_yaml) as graph:
+            drive = start_drive_emulator(options, drive_file)
+            graph.wait_connected()
+            yield graph
+    finally:
+        if drive is not None:
+            drive.stop()
+
+
+def judged_state(graph: Graph, start: int, duration: float, settle: float = SETTLE_S):
+    """Wait for the true state ``settle`` after T of the move from ``start``; return it."""
+    monitor, t_0 = graph.monitor, graph.config.timing.t_0
+    judged = start + round((duration + settle) / t_0)
+    monitor.wait_sample(judged, 3.0 * (duration + settle) + 30.0, graph.check_alive)
+    sample = min(n for n in monitor.samples if n >= judged)
+    return monitor.samples[sample][0]
+
+
+def run_moves(graph: Graph, targets: list[float], duration: float) -> list[dict]:
+    """Send each target in turn (``Monitor.send_goal``); return each move's errors at T + 1 s."""
+    results = []
+    for target in targets:
+        start = graph.send_goal(target, duration)
+        p, v, theta, _ = judged_state(graph, start, duration)
+        results.append({'target_m': target, 'position_error_m': p - target,
+                        'speed_mps': v, 'swing_rad': theta})
+    return results
+
+
+def format_report(results: list[dict], duration: float) -> str:
+    lines = [f'{"move":>4} {"p_d [m]":>8} {"p - p_d [mm]":>13} {"v [mm/s]":>9} '
+             f'{"swing [mrad]":>13}   (true state at T + {SETTLE_S:g} s, T = {duration:g} s)']
+    for index, result in enumerate(results, 1):
+        lines.append(f'{index:>4} {result["target_m"]:>8.3f} '
+                     f'{1e3 * result["position_error_m"]:>13.3f} '
+                     f'{1e3 * result["speed_mps"]:>9.3f} '
+                     f'{1e3 * result["swing_rad"]:>13.3f}')
+    totals = summary(results)
+    lines.append(f'largest |p - p_d| {1e3 * totals["max_position_error_m"]:.3f} mm, largest '
+                 f'|swing| {1e3 * totals["max_swing_rad"]:.3f} mrad; '
+                 f'{totals["moves_within_target"]} of {len(results)} moves within '
+                 f'{1e3 * POSITION_TARGET_M:g} mm and {1e3 * SWING_TARGET_RAD:g} mrad')
+    return '\n'.join(lines)
+
+
+def summary(results: list[dict]) -> dict:
+    """Return the bench's JSON: the moves, the worst errors and the moves within target."""
+    return {'moves': results,
+            'max_position_error_m': max(abs(r['position_error_m']) for r in results),
+            'max_swing_rad': max(abs(r['swing_rad']) for r in results),
+            'moves_within_target': sum(abs(r['position_error_m']) <= POSITION_TARGET_M
+                                       and abs(r['swing_rad']) <= SWING_TARGET_RAD
+                                       for r in results)}
