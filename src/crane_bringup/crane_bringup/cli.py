@@ -371,6 +371,8 @@ def run_bench(args: argparse.Namespace) -> int:
         return run_recording_bench(args)
     if args.realtime:
         return run_realtime_bench(args)
+    if args.hardware:
+        return run_hardware_bench(args)
     from crane_bringup import bench
     result = bench.run(lambda name: load(name, [PAPER_SENSING, *args.set]))
     return report_bench(args, bench.format_report(result), result)
@@ -406,6 +408,25 @@ def run_recording_bench(args: argparse.Namespace) -> int:
                                  out / 'recorded' / 'bag' if recorded else None),
         config, config_dir() / 'nodes.yaml', args.runs)
     return report_bench(args, recording_bench.format_report(result), result)
+
+
+def run_hardware_bench(args: argparse.Namespace) -> int:
+    """Hardware mode against the drive emulator: MOVES nominal moves there and back."""
+    from crane_bringup import hardware_bench, orchestrate
+    if args.moves < 1:
+        raise ConfigError('--moves', str(args.moves), 'must be at least 1')
+    hardware = config_dir() / 'hardware.yaml'
+    config = load(str(hardware), args.set)
+    options = orchestrate.RunOptions(
+        config_file=config_dir() / 'crane.yaml', scenario_file=hardware, overrides=args.set,
+        controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
+    task = config.task
+    targets = [task.p_d if move % 2 == 0 else 0.0 for move in range(args.moves)]
+    with hardware_bench.hardware_graph(options, config, config_dir() / 'nodes.yaml',
+                                       config_dir() / 'drive_emulator.yaml') as graph:
+        results = hardware_bench.run_moves(graph, targets, task.T)
+    return report_bench(args, hardware_bench.format_report(results, task.T),
+                        hardware_bench.summary(results))
 
 
 def run_realtime_bench(args: argparse.Namespace) -> int:
@@ -505,7 +526,8 @@ def graph_destinations(args: argparse.Namespace) -> list[Destination]:
 
 
 def bench_destinations(args: argparse.Namespace) -> list[Destination]:
-    return json_and_out(args) if args.recording or args.realtime else json_destination(args)
+    return (json_and_out(args) if args.recording or args.realtime or args.hardware
+            else json_destination(args))
 
 
 def json_destination(args: argparse.Namespace) -> list[Destination]:
@@ -584,12 +606,16 @@ def parser() -> argparse.ArgumentParser:
     mode.add_argument('--realtime', action='store_true',
                       help='instead: the demo move in realtime, RUNS times: terminal errors, '
                       'deadline misses and how late the commands reach the drive')
+    mode.add_argument('--hardware', action='store_true',
+                      help='instead: hardware mode against the drive emulator, MOVES of the '
+                      'nominal task there and back: errors at T + 1 s')
+    bench.add_argument('--moves', type=int, default=10, help='--hardware: moves in a row')
     bench.add_argument('--runs', type=int, default=5,
                        help='--recording: runs each way; --realtime: runs')
     bench.add_argument('--load', type=int, default=0,
                        help='--realtime: processes that keep cores busy meanwhile')
     bench.add_argument('--out', default='out/bench',
-                       help='--recording, --realtime: output directory')
+                       help='--recording, --realtime, --hardware: output directory')
     bench.set_defaults(handler=run_bench, alpha=None, destinations=bench_destinations)
     bag = commands.add_parser('bag', help='bag tools: info, recover')
     bag_commands = bag.add_subparsers(dest='bag_command', metavar='BAG_COMMAND', required=True)
