@@ -23,10 +23,10 @@ import time as wall
 
 from crane_bringup.domain import environment_domain
 from crane_bringup.errors import GraphError
-from crane_bringup.orchestrate import (EXECUTABLES, exit_cause, NODES,
-                                       params_file, Processes, RECORDER, ros_environment,
-                                       RunOptions, signals_held, wait_at_rest)
-from crane_bringup.service_clients import CraneWatch, HARDWARE_NODES
+from crane_bringup.orchestrate import (EXECUTABLES, exit_cause, params_file, Processes,
+                                       RECORDER, ros_environment, RunOptions, signals_held,
+                                       wait_at_rest)
+from crane_bringup.service_clients import CraneWatch
 from crane_core.config import CraneConfig
 from crane_ros.parameters import check_parameters_file
 
@@ -74,13 +74,13 @@ def next_bag(first: Path) -> Path:
 class Service:
     """The node processes of ``./crane up``, a watch on the crane, and their restarts."""
 
-    def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path,
-                 hardware: bool):
+    def __init__(self, options: RunOptions, config: CraneConfig, nodes_yaml: Path):
         check_parameters_file(nodes_yaml)       # a bad value stops it before any node
         self.options, self.config = options, config
         options.domain_id = environment_domain(default=0)
         os.environ.update(ros_environment(options.domain_id))
         # the crane's motion: the ground truth in simulation, the estimate on a real crane
+        hardware = options.hardware
         self.source = 'the estimator' if hardware else 'the simulator'
         self.watch = CraneWatch(config, options.namespace, 'estimate' if hardware else 'state')
         try:
@@ -91,8 +91,7 @@ class Service:
                     f'ROS_DOMAIN_ID={options.domain_id}: {", ".join(running)}. Stop them '
                     '(their ./crane up), or use another --namespace or ROS_DOMAIN_ID')
             options.out.mkdir(parents=True, exist_ok=True)
-            recorder = (RECORDER,) if options.bag else ()
-            names = (HARDWARE_NODES if hardware else NODES) + recorder
+            names = options.nodes
             params = [nodes_yaml, params_file(options, config)]
             self.processes = Processes(options, params, ros_environment(options.domain_id),
                                        names)
@@ -159,15 +158,16 @@ class Service:
             flush=True)
 
 
-def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path, hardware: bool) -> int:
+def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path) -> int:
     """Run the service until SIGINT or SIGTERM; its exit status (GraphError if it cannot)."""
     stop = threading.Event()
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        service = Service(options, config, nodes_yaml, hardware)
+        service = Service(options, config, nodes_yaml)
         names = ', '.join(EXECUTABLES[name] for name in service.backoff)
-        print(f'crane up: {"hardware" if hardware else "simulation"} ({names}) in realtime, '
+        mode = 'hardware' if options.hardware else 'simulation'
+        print(f'crane up: {mode} ({names}) in realtime, '
               f'ROS_DOMAIN_ID={options.domain_id}, namespace {options.namespace or "/"}'
               + (f', recording into {options.bag}' if options.bag else '')
               + f'; node logs in {service.processes.logs}; SIGINT or SIGTERM stops it',

@@ -16,14 +16,13 @@ from sensor_msgs.msg import JointState
 from crane_bringup.clients import set_parameter
 from crane_bringup.domain import environment_domain
 from crane_bringup.monitor import SpunNode
-from crane_bringup.orchestrate import CONTROLLER, EXECUTABLES, NODES, ros_environment
+from crane_bringup.orchestrate import EXECUTABLES, HARDWARE_NODES, NODES, ros_environment
 from crane_core.config import CraneConfig
 from crane_ros.messages import ground_truth, RELIABLE_QOS, SampleClock
 from crane_ros.parameters import NODE_PARAMETERS
 
 SWITCH_WAIT_S = 5.0         # for the controller's parameter service
 STATUS_WAIT_S = 4.0         # for the nodes, their connections and a first diagnostics each
-HARDWARE_NODES = ('estimator_node', CONTROLLER)   # the drive is the crane's own
 LEVELS = {DiagnosticStatus.OK: 'OK', DiagnosticStatus.WARN: 'WARN',
           DiagnosticStatus.ERROR: 'ERROR', DiagnosticStatus.STALE: 'STALE'}
 
