@@ -12,6 +12,8 @@
 
   <exec_depend>crane_bag</exec_depend>
   <exec_depend>crane_core</exec_depend>
+  <exec_depend>crane_interfaces</exec_depend>
+  <exec_depend>crane_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

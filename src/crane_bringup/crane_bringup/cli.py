@@ -310,6 +310,11 @@ def run_bag_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_move(args: argparse.Namespace) -> int:
+    from crane_bringup.move_command import move
+    return move(args.to, getattr(args, 'in'), valid_namespace(args.namespace))
+
+
 def run_replay(args: argparse.Namespace) -> int:
     from crane_bag.reader import Bag
     from crane_bringup import orchestrate, replay
@@ -626,6 +631,12 @@ def parser() -> argparse.ArgumentParser:
                       help='--rerun: largest command difference that passes (default 1e-9)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
     play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
+    move = commands.add_parser('move', help='send a move to a running crane (move_trolley '
+                               'action): progress, Ctrl-C cancels')
+    move.add_argument('--to', type=float, required=True, metavar='P', help='target p_d [m]')
+    move.add_argument('--in', type=float, required=True, metavar='T', help='duration T [s]')
+    move.add_argument('--namespace', default='', help="the crane's namespace (e.g. /crane1)")
+    move.set_defaults(handler=run_move, alpha=None)
     report = commands.add_parser('report', help='metrics table and figures of bags, overlaid')
     report.add_argument('bags', nargs='+', metavar='BAG')
     report.add_argument('--out', default='out/report', help='output directory')

@@ -340,7 +340,6 @@ def bad_messages(stamp) -> dict[str, list]:
     """
     from geometry_msgs.msg import AccelStamped
     from sensor_msgs.msg import JointState
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from crane_ros.messages import JOINTS
 
     def joint_state(names, positions, velocities=()):
@@ -355,17 +354,16 @@ def bad_messages(stamp) -> dict[str, list]:
         return message
     states = [joint_state(JOINTS, [value, 0.0], [0.0, value]) for value in BAD_VALUES]
     states += [joint_state(JOINTS, [], []), joint_state(['x', 'y'], [0.0, 0.0], [0.0, 0.0])]
-    goals = [JointTrajectory(joint_names=['trolley'], points=[]),
-             JointTrajectory(joint_names=['hoist'], points=[JointTrajectoryPoint(
-                 positions=[0.1])])]
-    for value in BAD_VALUES:
-        point = JointTrajectoryPoint(positions=[value])
-        point.time_from_start.sec = 3
-        goals.append(JointTrajectory(joint_names=['trolley'], points=[point]))
     return {'state': states, 'estimate': states,
             'measurements': [joint_state(JOINTS, [value, 0.0]) for value in BAD_VALUES[1:]]
             + [joint_state(JOINTS, [0.0]), joint_state(['x', 'y'], [0.0, 0.0])],
-            'cmd/accel': [accel(value) for value in BAD_VALUES], 'goal': goals}
+            'cmd/accel': [accel(value) for value in BAD_VALUES]}
+
+
+def bad_goals() -> list[tuple[float, float]]:
+    """Return goals (target [m], duration [s]) no controller may take."""
+    return ([(value, 3.0) for value in BAD_VALUES]
+            + [(0.1, value) for value in (*BAD_VALUES, 0.0, -3.0)])
 
 
 def bad_inputs(bench: Bench) -> Outcome:
@@ -376,15 +374,14 @@ def bad_inputs(bench: Bench) -> Outcome:
     with graph:
         graph.wait_connected()
         monitor = graph.monitor
-        goals = bad_messages(monitor.clock.stamp(0)).pop('goal')
-        answers = [monitor.answer_to(goal, WATCH_S, graph.check_alive) for goal in goals]
+        goals = bad_goals()
+        answers = [monitor.answer_to(*goal, WATCH_S, graph.check_alive) for goal in goals]
         outcome.check(f'the {len(goals)} bad goals are rejected with a reason',
                       '; '.join(sorted({answer.message for answer in answers})),
                       all(answer.level == b'\x02' and answer.message for answer in answers))
         node, executor = side_node(monitor.context, 'crane_bad_inputs')
         start = graph.start_move()
         messages = bad_messages(monitor.clock.stamp(start))
-        del messages['goal']
         publishers = {topic: node.create_publisher(type(batch[0]), topic, RELIABLE_QOS)
                       for topic, batch in messages.items()}
         monitor.wait_for(lambda: all(p.get_subscription_count() for p in publishers.values()),

@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 import math
 
 from builtin_interfaces.msg import Time
+from crane_interfaces.action import MoveTrolley
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from hypothesis import given, HealthCheck, Phase, settings, strategies as st
+from rclpy.action import ActionClient
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_bringup.clients import side_node
 from crane_bringup.errors import GraphError
@@ -46,9 +47,7 @@ SPECS = {
     'state': st.tuples(stamps, joint_names, arrays, arrays, arrays, frame_ids),
     'measurements': st.tuples(stamps, joint_names, arrays, arrays, arrays, frame_ids),
     'estimate': st.tuples(stamps, joint_names, arrays, arrays, arrays, frame_ids),
-    'goal': st.tuples(stamps, st.sampled_from([('trolley',), ('hoist',), (), JOINTS]),
-                      st.lists(st.tuples(arrays, st.integers(-INT32, INT32 - 1),
-                                         st.integers(0, UINT32 - 1)), max_size=3)),
+    'move_trolley': st.tuples(values, st.one_of(values, st.integers(-5, 200).map(float))),
     'goal/status': st.tuples(st.sampled_from([0, 1, 2, 3]), st.lists(st.tuples(
         st.sampled_from(['start_sample', 'target', 'duration', 'alpha', 'x']),
         st.one_of(st.sampled_from(['nan', 'inf', '1e308', '-1', '0', '', 'x']),
@@ -56,13 +55,14 @@ SPECS = {
     'cmd/accel': st.tuples(stamps, values, frame_ids),
 }
 TYPES = {'state': JointState, 'measurements': JointState, 'estimate': JointState,
-         'goal': JointTrajectory, 'goal/status': DiagnosticStatus, 'cmd/accel': AccelStamped}
+         'move_trolley': MoveTrolley.Goal, 'goal/status': DiagnosticStatus,
+         'cmd/accel': AccelStamped}
 # the nodes that take each topic (whose counters must show what they rejected)
 READERS = {'state': ('crane_sensors',), 'measurements': ('crane_estimator',),
-           'estimate': ('crane_controller',), 'goal': ('crane_controller',),
+           'estimate': ('crane_controller',), 'move_trolley': ('crane_controller',),
            'goal/status': ('crane_plant',), 'cmd/accel': ('crane_plant', 'crane_estimator')}
 # cmd/accel goes last: from then on the controller's commands are told apart on cmd/force
-ORDER = ('state', 'measurements', 'estimate', 'goal', 'goal/status', 'cmd/accel')
+ORDER = ('state', 'measurements', 'estimate', 'move_trolley', 'goal/status', 'cmd/accel')
 
 
 def stamp_of(spec, monitor) -> Time:
@@ -81,14 +81,8 @@ def message_of(topic: str, spec, monitor):
         stamp, value, frame = spec
         message = AccelStamped()
         message.accel.linear.x = value
-    elif topic == 'goal':
-        stamp, names, points = spec
-        frame = ''
-        message = JointTrajectory(joint_names=list(names))
-        for positions, sec, nanosec in points:
-            point = JointTrajectoryPoint(positions=positions)
-            point.time_from_start.sec, point.time_from_start.nanosec = sec, nanosec
-            message.points.append(point)
+    elif topic == 'move_trolley':
+        return MoveTrolley.Goal(target_position=spec[0], duration=spec[1])
     else:
         level, pairs = spec
         return DiagnosticStatus(level=bytes([level]), name='crane_controller', message='fuzz',
@@ -96,6 +90,19 @@ def message_of(topic: str, spec, monitor):
     message.header.stamp = stamp_of(stamp, monitor)
     message.header.frame_id = frame
     return message
+
+
+class GoalSender:
+    """Sends generated goals to the move_trolley action as a publisher sends messages."""
+
+    def __init__(self, node):
+        self.action = ActionClient(node, MoveTrolley, 'move_trolley')
+
+    def get_subscription_count(self) -> int:
+        return int(self.action.server_is_ready())
+
+    def publish(self, goal) -> None:
+        self.action.send_goal_async(goal)        # the answers are the controller's counts
 
 
 class CommandChecker(SpunNode):
@@ -183,9 +190,10 @@ def fuzz(bench: Bench, messages_per_topic: int, progress=lambda text: None) -> F
         monitor = graph.monitor
         checker = CommandChecker(graph.config)
         node, executor = side_node(monitor.context, 'crane_fuzz')
-        publishers = {topic: node.create_publisher(
-            TYPES[topic], topic, LATCHED_QOS if topic in ('goal', 'goal/status')
-            else RELIABLE_QOS) for topic in ORDER}
+        publishers = {topic: GoalSender(node) if topic == 'move_trolley'
+                      else node.create_publisher(TYPES[topic], topic, LATCHED_QOS
+                                                 if topic == 'goal/status' else RELIABLE_QOS)
+                      for topic in ORDER}
         try:
             monitor.wait_for(lambda: all(p.get_subscription_count()
                                          for p in publishers.values()), 30.0)

@@ -1,4 +1,4 @@
-"""The orchestrator's own node: graph readiness, the goal, and the ground-truth record.
+"""The orchestrator's own node: graph readiness, the goals, and the ground-truth record.
 
 What it keeps is bounded, so that one graph can run moves for as long as it is asked to
 (``./crane soak``): the ground truth and the command latencies from the current move's start
@@ -18,9 +18,9 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_bringup.errors import GraphError
+from crane_bringup.goal_client import GoalClient
 from crane_core.config import CraneConfig
 from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
@@ -29,7 +29,7 @@ from crane_ros.parameters import NODE_PARAMETERS
 # topic -> (publishers, subscribers) a run needs, this monitor's own included
 EXPECTED = {
     'state': (1, 2), 'measurements': (1, 1), 'estimate': (1, 2), 'cmd/accel': (1, 1),
-    'goal': (1, 1), 'move/metrics': (1, 1),
+    'goal/status': (1, 2), 'move/metrics': (1, 1),
 }
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 IDLE_SAMPLES = 10_000   # ground-truth samples kept before the first move (5 s)
@@ -68,6 +68,7 @@ class SpunNode:
         self.executor.add_node(self.node)
         self.changed = threading.Condition()
         self.closing = False
+        self.destroyed_first: list = []     # entities that hold the node (action clients)
         self.spinner = threading.Thread(target=self._spin, daemon=True)
 
     def _start(self) -> None:
@@ -113,6 +114,8 @@ class SpunNode:
         self.closing = True                  # the spin ends before the context does
         self.spinner.join()
         self.executor.shutdown()
+        for entity in self.destroyed_first:     # else the node lives on, seen by the graph
+            entity.destroy()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -130,7 +133,6 @@ class Monitor(SpunNode):
         self.move_start: int | None = None          # the current move's first sample
         self.latest_sample = -1
         self.estimates = 0
-        self.goal_status: DiagnosticStatus | None = None
         self.move_metrics: dict[int, dict] = {}        # start sample -> the plant's metrics
         self.health: dict[str, dict[str, str]] = {}
         self.errors: dict[str, tuple[str, ...]] = {}   # node -> its latest distinct ERRORs
@@ -138,13 +140,11 @@ class Monitor(SpunNode):
         self.node.create_subscription(JointState, 'state', self._on_state, STATE_QOS,
                                       raw=True)
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
-        self.node.create_subscription(DiagnosticStatus, 'goal/status', self._on_status,
-                                      LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       RELIABLE_QOS)
         self.node.create_subscription(DiagnosticStatus, 'move/metrics', self._on_metrics,
                                       LATCHED_QOS)
-        self.goal_publisher = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
+        self.goals = GoalClient(self, LATCHED_QOS)      # the move_trolley action's client
         # made here, before the spin thread runs: a node made per call (and destroyed) in this
         # context cost the process 110 kB each time, a leak over a soak's thousand switches
         self.parameter_clients = {
@@ -181,10 +181,6 @@ class Monitor(SpunNode):
 
     def _on_estimate(self, message: JointState) -> None:
         self.estimates += 1
-        self._notify()
-
-    def _on_status(self, message: DiagnosticStatus) -> None:
-        self.goal_status = message
         self._notify()
 
     def _on_metrics(self, message: DiagnosticStatus) -> None:
@@ -236,6 +232,8 @@ class Monitor(SpunNode):
                 missing.append(f'a publisher of {topic}')
             if self.node.count_subscribers(topic) < subscribers:
                 missing.append(f'subscribers of {topic}')
+        if not self.goals.action.server_is_ready():
+            missing.append('the move_trolley action server')
         if self.estimates == 0:
             missing.append('a first state estimate')
         if self.latest_sample < 0:
@@ -252,26 +250,15 @@ class Monitor(SpunNode):
         return self.missing_connections()
 
     def send_goal(self, target: float, duration: float, timeout: float, check) -> int:
-        """Publish the goal and wait for its status; return the move's first sample."""
-        goal = JointTrajectory(joint_names=['trolley'])
-        point = JointTrajectoryPoint(positions=[target])
-        point.time_from_start.sec = int(duration)
-        point.time_from_start.nanosec = round((duration - int(duration)) * 1e9)
-        goal.points.append(point)
+        """Send the goal (move_trolley); return the move's first sample, GraphError if refused."""
         self.latencies_ms = []
-        status = self.answer_to(goal, timeout, check)
-        if status.level != DiagnosticStatus.OK:
-            raise GraphError(status.message)
-        self.move_start = int(dict((v.key, v.value) for v in status.values)['start_sample'])
+        self.move_start = self.goals.send(target, duration, timeout, check).start_sample
         return self.move_start
 
-    def answer_to(self, goal: JointTrajectory, timeout: float, check) -> DiagnosticStatus:
-        """Publish ``goal`` and return the controller's answer on goal/status."""
-        self.goal_status = None
-        self.goal_publisher.publish(goal)
-        if not self.wait_until(lambda: self.goal_status is not None, timeout, check):
-            raise GraphError('the controller did not answer the goal')
-        return self.goal_status
+    def answer_to(self, target: float, duration: float, timeout: float,
+                  check) -> DiagnosticStatus:
+        """Send the goal and return the controller's answer to it on goal/status."""
+        return self.goals.answer(target, duration, timeout, check)
 
     def wait_sample(self, sample: int, timeout: float, check) -> None:
         if not self.wait_until(lambda: self.latest_sample >= sample, timeout, check):

@@ -241,6 +241,7 @@ class Graph:
         self.start_sample: int | None = None      # of the move, once its goal was accepted
         self.goal_sent = 0.0                      # perf_counter() when the goal went out
         self.move_ended = False                   # the plant published the move's metrics
+        self.goal_result = None                   # (MoveTrolley.Result, goal status) of it
         self.rest: str | None = None              # how the crane was left at the stop
         self.monitor = Monitor(config, recording=options.bag is not None,
                                namespace=options.namespace)
@@ -338,6 +339,8 @@ class Graph:
         monitor.wait_sample(end_sample, budget, self.check_alive)
         wall_time = wall.perf_counter() - started
         metrics = dict(monitor.wait_metrics(start_sample, GRAPH_TIMEOUT_S, self.check_alive))
+        # the controller's result, at the end of the same hold: the next goal comes after it
+        self.goal_result = monitor.goals.wait_result(GRAPH_TIMEOUT_S, self.check_alive)
         self.move_ended = True
         try:            # the ground truth as this process received it, for trajectory.csv
             trajectory, lost = sampled_trajectory(monitor.samples, start_sample, end_sample,

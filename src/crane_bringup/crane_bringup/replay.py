@@ -4,7 +4,7 @@
 times, scaled by ``rate``) and a QoS chosen from what their publishers offered, as
 ``ros2 bag play`` does; optionally ``/clock`` from the bag's time instead of the recorded one.
 
-``rerun``: the bag's measurements and goal go into a fresh estimator and controller (in
+``rerun``: the bag's measurements and accepted goal go into a fresh estimator and controller (in
 lockstep, as recorded), and their commands are compared with the recorded ones: a regression
 test of a controller change against a recorded run.
 """
@@ -21,19 +21,19 @@ from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 from crane_bag.qos import playback_profile
 from crane_bag.reader import Bag, BagMessage
 from crane_bringup.domain import claim_domain
+from crane_bringup.goal_client import GoalClient
 from crane_bringup.monitor import CHECK_S, SpunNode
 from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, params_file, Processes,
                                        ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
-from crane_ros.messages import (accepted_move, EVERY_MEASUREMENT_QOS, LATCHED_QOS,
-                                RELIABLE_QOS, SampleClock, stamp_ns)
+from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
+                                LATCHED_QOS, RELIABLE_QOS, SampleClock, stamp_ns)
 from crane_ros.topics import message_class, profile_from_dict
 
 CLOCK_TOPIC = '/clock'
@@ -199,7 +199,7 @@ class RerunDriver(SpunNode):
         self.forces: dict[int, float] = {}
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
-        self.goal = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
+        self.goals = GoalClient(self, RELIABLE_QOS)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
         self.node.create_subscription(AccelStamped, 'cmd/accel', self._on_accel, RELIABLE_QOS)
@@ -223,7 +223,7 @@ class RerunDriver(SpunNode):
     def wait_connected(self, check) -> None:
         def connected() -> bool:
             return (self.measurements.get_subscription_count() > 0
-                    and self.goal.get_subscription_count() > 0
+                    and self.goals.action.server_is_ready()
                     and self.node.count_subscribers('estimate') >= 2
                     and self.node.count_publishers('cmd/force') > 0)
         if not self.wait_until(connected, GRAPH_TIMEOUT_S, check):
@@ -249,6 +249,16 @@ class RerunDriver(SpunNode):
                                  f'{GRAPH_TIMEOUT_S:.0f} s')
             self.measurements.publish(measurement.data)
 
+    def send_goal(self, move: AcceptedMove, check) -> None:
+        """Send the bag's accepted goal to the fresh controller, as an action goal.
+
+        Only the acceptance is waited for: in lockstep the controller may decide the start on
+        an estimate still to come, from measurements this driver has yet to feed.
+        """
+        if not self.goals.request(move.target, move.duration, GRAPH_TIMEOUT_S, check).accepted:
+            raise GraphError(f'the fresh controller refused the recorded goal: p_d = '
+                             f'{move.target} m in T = {move.duration} s (see its log)')
+
     def feed(self, recorded: list[tuple[str, BagMessage, int | None]], check) -> int:
         """Publish the goal and the measurements (with their samples); return the last one's."""
         last, latest_sent = None, None
@@ -256,7 +266,7 @@ class RerunDriver(SpunNode):
             if kind == 'goal':                      # decided on an estimate, as recorded
                 self._wait_repeating(lambda: self.estimates > 0, latest_sent, check,
                                      'estimate')
-                self.goal.publish(message.data)
+                self.send_goal(message, check)
                 continue
             if sample == last:                      # the recorded graph was waiting: a repeat
                 continue
@@ -305,7 +315,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
                                                                       'mpc'),
                          mode='lockstep', out=out, domain_id=domain.domain_id)
     names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
-             for suffix in ('/measurements', '/goal', '/cmd/accel', '/cmd/force')}
+             for suffix in ('/measurements', '/goal/status', '/cmd/accel', '/cmd/force')}
     move_end = recorded_move_end(bag, config)
     if None in names.values():
         missing = [suffix for suffix, name in names.items() if name is None]
@@ -319,8 +329,10 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         elif message.topic == names['/cmd/force']:
             command = deserialize_message(message.data, WrenchStamped)
             recorded_forces[clock.sample(command.header.stamp)] = command.wrench.force.x
-        elif message.topic == names['/goal']:
-            feed.append(('goal', message, None))
+        elif message.topic == names['/goal/status']:
+            move = accepted_move(deserialize_message(message.data, DiagnosticStatus))
+            if move is not None:                    # the accepted goal, sent as recorded
+                feed.append(('goal', move, None))
         else:
             feed.append(('measurement', message, clock.sample_at(stamp_ns(message.data))))
     # the fresh estimator cannot go past a measurement the bag lost: feed up to it

@@ -6,12 +6,13 @@ summed: braking work counts negative (regenerated), as in the paper; ``energy_po
 counts only the intervals where the drive delivers work.
 """
 
+from bisect import bisect_left
 from dataclasses import replace
 
 import numpy as np
 
 from crane_core.config import CraneConfig
-from crane_core.simulation import sampled_trajectory, Trajectory
+from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
 
 METRIC_KEYS = (
     'energy_J', 'energy_positive_J', 'max_swing_rad', 'residual_swing_rad',
@@ -148,3 +149,50 @@ class MoveMetrics:
         metrics = compute_metrics(trajectory, self.config, self.alpha)
         self.config = None
         return metrics
+
+
+class EstimatedMoveMetrics:
+    """The metrics of a move from what a controller knows: its estimates and its commands.
+
+    On a real crane no simulator measures the move, so the controller judges it itself: its
+    estimates every ``step`` plant samples (interpolated where one is missing), and as the
+    effort over each interval the force F_a of the command that acted over it. Energy (25) is
+    then that force times the estimated travel; ``terminal_met`` is judged on the estimate.
+    """
+
+    def __init__(self, config: CraneConfig, alpha: float, start_sample: int, step: int):
+        self.config, self.alpha = config, alpha
+        self.start_sample, self.step = start_sample, step
+        self.samples: dict[int, tuple] = {}      # sample -> (state, effort)
+        self.instants: list[int] = []            # command instants, in order
+        self.forces: list[float] = []            # F_a [N] commanded from each
+
+    def command(self, instant: int, force: float) -> None:
+        """Take the force F_a [N] commanded from plant sample ``instant`` on (in order)."""
+        if self.instants and instant <= self.instants[-1]:
+            return                                # said again: the first one stands
+        self.instants.append(instant)
+        self.forces.append(force)
+
+    def add(self, sample: int, state) -> None:
+        """Take the estimate [p, v, theta, omega] of plant sample ``sample``."""
+        acting = bisect_left(self.instants, sample) - 1      # the last instant before it
+        if sample >= self.start_sample:
+            self.samples[sample] = (state, self.forces[acting] if acting >= 0 else 0.0)
+
+    def metrics(self, end_sample: int) -> dict:
+        """Return the move's metrics over [start, end_sample]; {} without two estimates.
+
+        ``compute_metrics`` when the record covers T and the hold window, else
+        ``partial_metrics`` (a move stopped or cancelled).
+        """
+        try:
+            trajectory, _ = sampled_trajectory(self.samples, self.start_sample, end_sample,
+                                               self.config, fill_gaps=True, step=self.step)
+        except LostSamplesError:
+            return {}
+        full = round((self.config.task.T + self.config.metrics.hold_window)
+                     / self.config.timing.t_0)
+        if end_sample - self.start_sample >= full:
+            return compute_metrics(trajectory, self.config, self.alpha)
+        return partial_metrics(trajectory, self.config, self.alpha)

@@ -1,15 +1,19 @@
 """The controller node: one crane_core controller, chosen by ``controller_type``, run as a Move.
 
-Subscribes ``estimate`` (sensor_msgs/JointState) and ``goal`` (trajectory_msgs/JointTrajectory:
-the last point's trolley position is the target p_d [m], its time_from_start the duration
-T [s]). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
+Subscribes ``estimate`` (sensor_msgs/JointState) and serves the action ``move_trolley``
+(crane_interfaces/MoveTrolley: target p_d [m], duration T [s]; feedback every period; the
+result at the end of the hold after T, with the move's metrics from the estimates).
+Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
 (geometry_msgs/WrenchStamped) every controller period, ``plan`` (JointTrajectory, the MPC's
 predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted with the
-move's start, target, duration and alpha; ERROR rejected with the reason) and health on
-``/diagnostics``.
+move's start, target, duration and alpha; ERROR rejected with the reason; ``hardware_id`` the
+goal's UUID) and health on ``/diagnostics``.
 
-A goal the controller cannot do within the limits is rejected with the reason
-(``start_controller``) and the crane stays where it is. The move itself is a
+A goal the controller cannot do within the limits, or one during a move, is rejected with the
+reason on ``goal/status`` (``start_controller`` on the latest estimate) and the crane stays
+where it is. In lockstep a later move is decided on the estimate of the next instant the plant
+waits at: should it fail there, the goal is aborted with the reason. A cancel stops the move
+(braking within a_max) and the result comes once the crane is at rest. The move itself is a
 ``crane_core.move.Move``: commands limited, the move stopped (braked to rest within a_max)
 when the crane leaves the limits or the controller fails. ``controller_type`` and ``alpha``
 may change while no move runs. Commands are stamped with the instant they are for. With
@@ -28,22 +32,25 @@ before it exits. The reason of a stop is an ERROR on ``/diagnostics``.
 import math
 import time as wall
 
+from crane_interfaces.action import MoveTrolley
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from crane_core.config import CraneConfig
 from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Command, Move
 from crane_core.prediction import CommandedAccelerations
 from crane_core.registry import CONTROLLER_NAMES, make_controller, start_controller
-from crane_ros.messages import (accepted_status, AcceptedMove, full_state, goal_of, JOINTS,
-                                LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS, SampleClock)
+from crane_ros.messages import (accepted_status, AcceptedMove, full_state, JOINTS, LATCHED_QOS,
+                                NEWEST_QOS, rejected_status, RELIABLE_QOS, SampleClock)
+from crane_ros.move_goal import goal_id, GoalRun
 from crane_ros.runtime import (CraneNode, declare, load_crane_config, main_for,
                                MeasuredParameters, steady_clock)
 
-MAX_PENDING_GOALS = 16     # goals that wait for an estimate; more are refused (a flood)
 BRAKE_SETTLE_S = 2.0       # at a stop signal: the braking may take this long beyond v / a_max
 
 
@@ -70,7 +77,9 @@ class ControllerNode(CraneNode):
         self.estimate: tuple[int, tuple, float] | None = None   # (sample, state, wall s)
         self.clock_at_estimate = 0      # the sim clock's sample when it came
         self.stale_ticks = 0            # realtime: ticks in a row with no recent estimate
-        self.pending_goals: list[JointTrajectory] = []      # decided on the next estimate
+        self.goal: GoalRun | None = None        # the accepted goal whose result is due
+        self.waiting: CraneConfig | None = None     # lockstep: its task, to start at an instant
+        self.starting: tuple | None = None      # (task, controller or None) of a goal accepted
         self.reported_stop: str | None = None
         self.dropped_inputs = 0
         self.rejected_goals = 0
@@ -88,7 +97,11 @@ class ControllerNode(CraneNode):
         # move) the next delivery is then the newest, not the oldest of a queue
         self.create_subscription(JointState, 'estimate', self._on_estimate,
                                  NEWEST_QOS if self.mode == 'realtime' else RELIABLE_QOS)
-        self.create_subscription(JointTrajectory, 'goal', self._on_goal, LATCHED_QOS)
+        self.results: dict[str, GoalRun] = {}   # goals whose execute callback has yet to run
+        self.action_server = ActionServer(
+            self, MoveTrolley, 'move_trolley', execute_callback=self._execute,
+            goal_callback=self._on_goal_request, handle_accepted_callback=self._on_accepted,
+            cancel_callback=self._on_cancel)
         if self.mode == 'realtime':
             # on the steady clock: a dead plant freezes sim time
             self.create_timer(self.config.timing.t_c, self._watch_estimates,
@@ -97,8 +110,10 @@ class ControllerNode(CraneNode):
 
     # -- parameters and goals --------------------------------------------------------------
     def _moving(self) -> bool:
-        """Whether a move runs: before its T, or braking and not yet at rest."""
+        """Whether a move runs: waiting to start, before its T, or braking and not yet at rest."""
         move = self.move
+        if self.waiting is not None:
+            return True
         if move is None:
             return False
         if move.stopping is not None:
@@ -140,28 +155,75 @@ class ControllerNode(CraneNode):
                 f'{self.command_period:g} s (its command_period, fixed at its start): run {name} '
                 'in a graph of its own')
 
-    def _on_goal(self, message: JointTrajectory) -> None:
-        waits = self.estimate is None or not self._can_start_at(self.estimate[0])
-        if waits and len(self.pending_goals) < MAX_PENDING_GOALS:
-            self.pending_goals.append(message)
+    def _on_goal_request(self, goal) -> GoalResponse:
+        """Accept a goal the crane can do from the latest estimate; else say why, and refuse.
+
+        A goal that cannot start at the latest estimate (lockstep: not an instant the plant
+        waits at; or no estimate came yet) is decided again where it starts
+        (``_start_waiting``).
+        """
+        target, duration = goal.target_position, goal.duration
+        try:
+            if self.goal is not None:
+                raise InfeasibleTaskError(
+                    'a move is running' if self._moving() else 'the last move is holding: '
+                    'its result comes at the end of metrics.hold_window after T')
+            config = config_for_goal(self.config, target, duration)
+            controller = None               # decided on the first estimate, if none came yet
+            if self.estimate is not None:
+                sample, state, _ = self.estimate
+                controller = start_controller(self.controller_type, config, self.alpha, state)
+        except (InfeasibleTaskError, ValueError) as error:
+            self._reject(str(error), target, duration)
+            return GoalResponse.REJECT
+        now = controller is not None and self._can_start_at(sample)
+        self.starting = (config, controller if now else None)
+        return GoalResponse.ACCEPT
+
+    def _reject(self, reason: str, target: float, duration: float, goal_id: str = '') -> None:
+        self.status_publisher.publish(rejected_status(self.get_name(), reason, target, duration,
+                                                      goal_id))
+        self.get_logger().error(f'goal rejected: {reason}')
+        self.rejected_goals += 1
+
+    def _on_accepted(self, handle) -> None:
+        """Start the accepted goal's move now, or (lockstep) at the next instant it can."""
+        (config, controller), self.starting = self.starting, None
+        self.goal = GoalRun(handle)
+        self.results[self.goal.id] = self.goal
+        handle.execute()
+        if controller is None:
+            self.waiting = config
+        else:
+            self._start(config, controller, *self.estimate)
+
+    async def _execute(self, handle):
+        """Return the goal's result once the node has ended it (``_end_goal``)."""
+        return await self.results.pop(goal_id(handle)).result
+
+    def _on_cancel(self, handle) -> CancelResponse:
+        """Stop the goal's move (braking within a_max); its result comes once at rest."""
+        if self.goal is not None and self.goal.handle is handle and self.waiting is None:
+            self.move.stop('cancelled by the client', self.estimate[1][1])
+        return CancelResponse.ACCEPT
+
+    def _start_waiting(self, sample: int, state, received: float) -> None:
+        """Start the waiting goal at ``sample`` (lockstep: an instant the plant waits at)."""
+        config, self.waiting = self.waiting, None
+        if self.goal.handle.is_cancel_requested:
+            self._end_goal('canceled', 'cancelled before the move started', sample)
             return
         try:
-            if waits:
-                raise InfeasibleTaskError(f'{MAX_PENDING_GOALS} goals already wait for an '
-                                          'estimate to start from')
-            if self._moving():
-                raise InfeasibleTaskError('a move is running')
-            target, duration = goal_of(message)
-            config = config_for_goal(self.config, target, duration)
-            sample, state, received = self.estimate
             controller = start_controller(self.controller_type, config, self.alpha, state)
-        except (InfeasibleTaskError, ValueError, IndexError) as error:
-            self.status_publisher.publish(DiagnosticStatus(
-                level=DiagnosticStatus.ERROR, name=self.get_name(),
-                message=f'goal rejected: {error}'))
-            self.get_logger().error(f'goal rejected: {error}')
-            self.rejected_goals += 1
+        except (InfeasibleTaskError, ValueError) as error:
+            self._reject(str(error), config.task.p_d, config.task.T, self.goal.id)
+            self._end_goal('aborted', f'goal rejected: {error}', sample)
             return
+        self._start(config, controller, sample, state, received)
+
+    def _start(self, config: CraneConfig, controller, sample: int, state,
+               received: float) -> None:
+        """Start the goal's move from the estimate of ``sample`` and announce it."""
         start = sample                  # lockstep: the plant waits there (_can_start_at)
         if self.mode == 'realtime':
             # the move starts once its plan is ready, a period ahead, so that its first command
@@ -177,10 +239,11 @@ class ControllerNode(CraneNode):
         self.parameters = MeasuredParameters(self.config)
         self.next_instant = start
         self.reported_stop = None
+        self.goal.started(self.move, self.alpha)
         self.status_publisher.publish(accepted_status(
             self.get_name(), f'goal accepted: p_d = {config.task.p_d} m in T = '
             f'{config.task.T} s by {self.controller_type}',
-            AcceptedMove(start, config.task.p_d, config.task.T, self.alpha)))
+            AcceptedMove(start, config.task.p_d, config.task.T, self.alpha), self.goal.id))
         if self.mode == 'lockstep':
             self._catch_up(sample, state, received)
         else:
@@ -234,15 +297,15 @@ class ControllerNode(CraneNode):
             return
         self.estimate = (sample, state, received)
         self.clock_at_estimate = self._now()
-        if self.pending_goals and self._can_start_at(sample):
-            goals, self.pending_goals = self.pending_goals, []
-            for goal in goals:              # the first one accepted makes the others wait
-                self._on_goal(goal)
+        if self.goal is not None and self.goal.metrics is not None:
+            self.goal.metrics.add(sample, state)
+        if self.waiting is not None and self._can_start_at(sample):
+            self._start_waiting(sample, state, received)
             if self.move is None or sample in self.published:
                 return
         if self.move is None:
             return
-        if self.pending_goals and self.mode == 'lockstep':
+        if self.waiting is not None and self.mode == 'lockstep':
             return                      # leave the next instant unanswered: the goal starts there
         if self.mode == 'lockstep' and sample == self.next_instant:
             # the plant waits at an instant not yet answered: every one in the zero-delay
@@ -327,7 +390,45 @@ class ControllerNode(CraneNode):
                                    f'sent at sample {sent}', throttle_duration_sec=5.0)
         self.next_instant = instant + self.move.samples_per_command
         self._publish_plan(stamp)
-        self._publish_step_health(stamp)
+        softened = self._publish_step_health(stamp)
+        if self.goal is not None and self.goal.metrics is not None:
+            self.goal.metrics.command(instant, command.force)
+            self.goal.feedback(self.move.time(observed_at), state, self.controller_type,
+                               softened)
+            self._end_goal_if_due(instant, observed_at)
+
+    def _end_goal_if_due(self, instant: int, observed_at: int) -> None:
+        """End the goal at the end of its hold, or, stopped, once the crane is at rest.
+
+        Success is the terminal constraints (29) met on the estimate at T.
+        """
+        move, goal = self.move, self.goal
+        if move.stopping is not None:
+            if goal.rest_sample is None and move.stopping.at_rest:
+                goal.rest_sample = instant + move.samples_per_command
+            if goal.rest_sample is not None and observed_at >= goal.rest_sample:
+                self._end_goal('canceled' if goal.handle.is_cancel_requested else 'aborted',
+                               f'stopped at rest: {move.stop_reason}', observed_at)
+        elif observed_at >= goal.finish_sample:
+            metrics = goal.metrics.metrics(goal.finish_sample)
+            tolerances = self.config.metrics
+            reason = (f'at p = {metrics["final_position_m"]:.6g} m, v = '
+                      f'{metrics["final_velocity_mps"]:.3g} m/s, swing '
+                      f'{metrics["final_swing_rad"]:.3g} rad at T (estimated; the terminal '
+                      f'constraints are {tolerances.position_tolerance:g} m, '
+                      f'{tolerances.velocity_tolerance:g} m/s, '
+                      f'{tolerances.swing_tolerance:g} rad)')
+            self._end_goal('succeeded' if metrics['terminal_met'] else 'aborted',
+                           ('arrived ' if metrics['terminal_met'] else 'missed: ') + reason,
+                           goal.finish_sample, metrics)
+
+    def _end_goal(self, outcome: str, reason: str, end_sample: int,
+                  metrics: dict | None = None) -> None:
+        goal, self.goal = self.goal, None
+        if metrics is None:
+            metrics = goal.metrics.metrics(end_sample) if goal.metrics is not None else {}
+        goal.end(outcome, reason, metrics)
+        self.get_logger().info(f'goal {outcome}: {reason}')
 
     def _publish_command(self, stamp, command: Command) -> tuple:
         accel_message = AccelStamped()
@@ -346,10 +447,17 @@ class ControllerNode(CraneNode):
         Without it the drive holds the last command until its own command timeout. The
         move is stopped and the node spins until the braking has the trolley at rest; in
         realtime a last zero command, for the instant the braking ends at, then keeps the
-        drive from holding the braking one.
+        drive from holding the braking one. A goal still running is aborted, saying so.
         """
-        if self.move is None or self.estimate is None:
-            return
+        if self.move is not None and self.estimate is not None:
+            self._brake_to_rest(executor)
+        if self.goal is not None:
+            self.waiting = None
+            self._end_goal('aborted', 'the controller was stopped (SIGINT or SIGTERM)',
+                           self.estimate[0] if self.estimate else 0)
+            executor.spin_once(timeout_sec=0.0)         # the execute callback sends it
+
+    def _brake_to_rest(self, executor) -> None:
         speed = self.estimate[1][1]
         self.move.stop('a stop signal (SIGINT or SIGTERM) came', speed)
         deadline = wall.monotonic() + abs(speed) / self.config.limits.a_max + BRAKE_SETTLE_S
@@ -381,7 +489,8 @@ class ControllerNode(CraneNode):
             message.points.append(point)
         self.plan_publisher.publish(message)
 
-    def _publish_step_health(self, stamp) -> None:
+    def _publish_step_health(self, stamp) -> bool:
+        """Publish the period's health on /diagnostics; return whether it was softened."""
         reports = self.move.controller.reports
         report = reports[-1] if reports and self.move.stopping is None else None
         if report is not None and report.softened:
@@ -404,6 +513,7 @@ class ControllerNode(CraneNode):
             values.update(solver_status=report.status, iterations=report.iterations,
                           solve_time_ms=f'{1e3 * report.solve_time_s:.4f}')
         self._publish_health(stamp, level, message, values)
+        return report is not None and report.softened
 
     def _report_health(self) -> None:
         if self.move is None:

@@ -188,22 +188,6 @@ def all_finite(values) -> bool:
     return all(math.isfinite(x) for x in values)
 
 
-def goal_of(message) -> tuple[float, float]:
-    """Return (target p_d [m], duration T [s]) of a goal (trajectory_msgs/JointTrajectory).
-
-    The last point's trolley position is the target, its time_from_start the duration;
-    ValueError if the goal has no such point.
-    """
-    point = message.points[-1] if message.points else None
-    if point is None or 'trolley' not in message.joint_names:
-        raise ValueError('the goal has no point for the trolley joint')
-    index = list(message.joint_names).index('trolley')
-    if index >= len(point.positions):
-        raise ValueError('the goal point has no position for the trolley joint')
-    return (point.positions[index],
-            point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec)
-
-
 class AcceptedMove(NamedTuple):
     """A move as the controller announces it on ``goal/status`` when it accepts the goal."""
 
@@ -213,10 +197,39 @@ class AcceptedMove(NamedTuple):
     alpha: float           # the weight of J (27) the move is judged by
 
 
-def accepted_status(name: str, text: str, move: AcceptedMove) -> DiagnosticStatus:
-    """Return the OK ``goal/status`` of an accepted move, its figures as key-values."""
-    return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=text, values=[
-        KeyValue(key=key, value=repr(value)) for key, value in move._asdict().items()])
+def accepted_status(name: str, text: str, move: AcceptedMove,
+                    goal_id: str = '') -> DiagnosticStatus:
+    """Return the OK ``goal/status`` of an accepted move, its figures as key-values.
+
+    ``hardware_id`` holds the UUID of the action goal it answers (32 hex digits).
+    """
+    return DiagnosticStatus(level=DiagnosticStatus.OK, name=name, message=text,
+                            hardware_id=goal_id, values=[
+                                KeyValue(key=key, value=repr(value))
+                                for key, value in move._asdict().items()])
+
+
+def rejected_status(name: str, reason: str, target: float, duration: float,
+                    goal_id: str = '') -> DiagnosticStatus:
+    """Return the ERROR ``goal/status`` of a refused goal: the reason, and what was asked.
+
+    A goal refused before it was accepted has no UUID yet (rclpy's goal callback is not
+    given it): its client matches the target and the duration instead (``answers``).
+    """
+    return DiagnosticStatus(level=DiagnosticStatus.ERROR, name=name, hardware_id=goal_id,
+                            message=f'goal rejected: {reason}', values=[
+                                KeyValue(key='target', value=repr(float(target))),
+                                KeyValue(key='duration', value=repr(float(duration)))])
+
+
+def answers(status: DiagnosticStatus, goal_id: str, target: float, duration: float) -> bool:
+    """Say whether a ``goal/status`` answers the goal ``goal_id`` to ``target`` in ``duration``."""
+    if status.hardware_id:
+        return status.hardware_id == goal_id
+    values = {value.key: value.value for value in status.values}
+    return (status.level == DiagnosticStatus.ERROR
+            and values.get('target') == repr(float(target))
+            and values.get('duration') == repr(float(duration)))
 
 
 def accepted_move(status: DiagnosticStatus) -> AcceptedMove | None:

@@ -12,7 +12,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 
 RECORDED_BY_DEFAULT = [
     'state', 'actuating_force', 'disturbance', 'measurements', 'estimate', 'cmd/accel',
-    'cmd/force', 'plan', 'goal', 'goal/status', 'move/metrics', '/clock', '/diagnostics',
+    'cmd/force', 'plan', 'goal/status', 'move/metrics', '/clock', '/diagnostics',
     '/parameter_events']
 RECORDER_DEPTH = 1000      # history of a best-effort recording subscription
 

@@ -1,0 +1,58 @@
+"""A MoveTrolley goal as the controller runs it: feedback, its own metrics, its one result.
+
+The action's rejection carries no text, so every answer is also a ``goal/status``
+(``messages.rejected_status``, ``accepted_status``): a client matches its own by the goal's
+UUID (``hardware_id``), or, for a goal refused before it had one, by its target and duration.
+"""
+
+import json
+import math
+
+from crane_interfaces.action import MoveTrolley
+from diagnostic_msgs.msg import KeyValue
+from rclpy.task import Future
+
+from crane_core.metrics import EstimatedMoveMetrics
+from crane_core.move import Move
+
+
+def goal_id(handle) -> str:
+    """Return the UUID of a goal handle (server's or client's) as 32 hex digits."""
+    return bytes(handle.goal_id.uuid).hex()
+
+
+class GoalRun:
+    """One accepted goal: its handle, the future its execute callback awaits, its metrics."""
+
+    def __init__(self, handle):
+        self.handle = handle
+        self.id = goal_id(handle)
+        self.result = Future()              # MoveTrolley.Result, set once by ``end``
+        self.metrics: EstimatedMoveMetrics | None = None     # from the move's start
+        self.start_sample = -1
+        self.finish_sample = math.inf       # the end of the hold after T
+        self.rest_sample: int | None = None     # a stopped move is at rest from there
+
+    def started(self, move: Move, alpha: float) -> None:
+        """Take the move that runs the goal: metrics from its start to the end of its hold."""
+        config = move.config
+        self.start_sample = move.start_sample
+        self.finish_sample = move.start_sample + round(
+            (config.task.T + config.metrics.hold_window) / config.timing.t_0)
+        self.metrics = EstimatedMoveMetrics(config, alpha, move.start_sample,
+                                            move.samples_per_command)
+
+    def feedback(self, time: float, state, controller: str, softened: bool) -> None:
+        """Publish a period's feedback: time since the start [s], estimated p, v, theta."""
+        self.handle.publish_feedback(MoveTrolley.Feedback(
+            time=time, position=float(state[0]), velocity=float(state[1]),
+            swing=float(state[2]), controller=controller, softened=softened))
+
+    def end(self, outcome: str, reason: str, metrics: dict) -> None:
+        """Finish the goal (``succeeded``, ``aborted`` or ``canceled``) with its result."""
+        {'succeeded': self.handle.succeed, 'aborted': self.handle.abort,
+         'canceled': self.handle.canceled}[outcome]()
+        self.result.set_result(MoveTrolley.Result(
+            success=outcome == 'succeeded', reason=reason, start_sample=self.start_sample,
+            metrics=[KeyValue(key=key, value=json.dumps(value))
+                     for key, value in metrics.items()]))
