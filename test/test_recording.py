@@ -29,7 +29,7 @@ from crane_ros.messages import RELIABLE_QOS, SampleClock
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 STORE = get_typestore(Stores.ROS2_JAZZY)
 GRAPH_TOPICS = {'/state', '/actuating_force', '/disturbance', '/measurements', '/estimate',
-                '/cmd/accel', '/cmd/force', '/plan', '/goal', '/goal/status', '/clock',
+                '/cmd/accel', '/cmd/force', '/plan', '/goal/status', '/clock',
                 '/diagnostics'}
 
 
@@ -83,9 +83,9 @@ def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_mov
     assert metrics['terminal_met'] and running.unclean_exits() == {}
     assert running.recording_problem() is None
     topics = recorded_topics(bag)
-    assert {'/crane1/state', '/crane1/cmd/accel', '/crane1/goal', '/clock', '/diagnostics'} \
-        <= topics
-    assert not {'/state', '/cmd/accel', '/goal'} & topics
+    assert {'/crane1/state', '/crane1/cmd/accel', '/crane1/goal/status', '/clock',
+            '/diagnostics'} <= topics
+    assert not {'/state', '/cmd/accel', '/goal/status'} & topics
     table = report([bag], tmp_path / 'report')
     assert f'| {tmp_path.name} | mpc | lockstep | {metrics["final_position_m"]:.4g} |' in table
     # the re-run's fresh nodes take the bag's crane topics, whatever their namespace
@@ -142,14 +142,14 @@ def test_the_recorder_splits_and_compresses_as_its_parameters_say(graph, short_m
 
 def test_a_bag_without_the_moves_ground_truth_is_reported_incomplete(
         graph, short_move, tmp_path):
-    nodes_yaml = with_recorder_parameters(tmp_path, topics=['goal', 'cmd/accel'])
+    nodes_yaml = with_recorder_parameters(tmp_path, topics=['goal/status', 'cmd/accel'])
     _, running = graph(*short_move, bag=tmp_path / 'bag', out=tmp_path / 'run',
                        nodes_yaml=nodes_yaml)
     with running:
         running.wait_connected()
         metrics, _ = running.run_move()
     assert metrics['terminal_met'] and running.unclean_exits() == {}
-    assert recorded_topics(tmp_path / 'bag') == {'/goal', '/cmd/accel'}
+    assert recorded_topics(tmp_path / 'bag') == {'/goal/status', '/cmd/accel'}
     problem = running.recording_problem()
     assert 'no metrics.json' in problem and 'recorder_node.log' in problem
 

@@ -393,8 +393,8 @@ class ControllerNode(CraneNode):
         softened = self._publish_step_health(stamp)
         if self.goal is not None and self.goal.metrics is not None:
             self.goal.metrics.command(instant, command.force)
-            self.goal.feedback(self.move.time(observed_at), state, self.controller_type,
-                               softened)
+            self.goal.feedback(observed_at, self.move.time(observed_at), state,
+                               self.controller_type, softened)
             self._end_goal_if_due(instant, observed_at)
 
     def _end_goal_if_due(self, instant: int, observed_at: int) -> None:

@@ -32,6 +32,7 @@ class GoalRun:
         self.start_sample = -1
         self.finish_sample = math.inf       # the end of the hold after T
         self.rest_sample: int | None = None     # a stopped move is at rest from there
+        self.fed_sample = -1                # the estimate the latest feedback was of
 
     def started(self, move: Move, alpha: float) -> None:
         """Take the move that runs the goal: metrics from its start to the end of its hold."""
@@ -39,11 +40,20 @@ class GoalRun:
         self.start_sample = move.start_sample
         self.finish_sample = move.start_sample + round(
             (config.task.T + config.metrics.hold_window) / config.timing.t_0)
-        self.metrics = EstimatedMoveMetrics(config, alpha, move.start_sample,
-                                            move.samples_per_command)
+        # on the estimator's grid (in lockstep it estimates at the command instants only,
+        # and the estimates between are interpolated): a realtime move's start is off it
+        self.metrics = EstimatedMoveMetrics(config, alpha, move.start_sample, round(
+            config.sensing.period / config.timing.t_0))
 
-    def feedback(self, time: float, state, controller: str, softened: bool) -> None:
-        """Publish a period's feedback: time since the start [s], estimated p, v, theta."""
+    def feedback(self, sample: int, time: float, state, controller: str,
+                 softened: bool) -> None:
+        """Publish a period's feedback: time since the start [s], estimated p, v, theta.
+
+        Once per estimate: the move's first two commands (prepared ahead) come from one.
+        """
+        if sample <= self.fed_sample:
+            return
+        self.fed_sample = sample
         self.handle.publish_feedback(MoveTrolley.Feedback(
             time=time, position=float(state[0]), velocity=float(state[1]),
             swing=float(state[2]), controller=controller, softened=softened))

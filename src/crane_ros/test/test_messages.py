@@ -9,8 +9,9 @@ from rclpy.serialization import serialize_message
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
-from crane_ros.messages import (ground_truth, joint_state, read_joint_state, SampleClock,
-                                stamp_ns)
+from crane_ros.messages import (accepted_move, accepted_status, AcceptedMove, answers,
+                                ground_truth, joint_state, read_joint_state, rejected_status,
+                                SampleClock, stamp_ns)
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -86,3 +87,15 @@ def test_ground_truth_is_the_sample_the_state_and_the_force():
     for message in [*bad, renamed]:
         assert ground_truth(serialize_message(message), clock) is None
     assert ground_truth(b'\x00\x01\x00\x00garbage', clock) is None
+
+
+def test_a_client_matches_its_own_answer_on_goal_status_only():
+    # a refusal before the goal had a UUID is matched by its target and duration
+    refused = rejected_status('crane_controller', 'a move is running', 0.1, 3.0)
+    assert answers(refused, '', 0.1, 3.0)
+    assert not answers(refused, '', 0.1, 4.0) and not answers(refused, '', 0.2, 3.0)
+    assert answers(rejected_status('c', 'not finite', math.nan, 3.0), '', math.nan, 3.0)
+    accepted = accepted_status('c', 'ok', AcceptedMove(0, 0.1, 3.0, 0.01), 'ab' * 16)
+    assert answers(accepted, 'ab' * 16, 0.1, 3.0)
+    assert not answers(accepted, 'cd' * 16, 0.1, 3.0) and not answers(accepted, '', 0.1, 3.0)
+    assert accepted_move(accepted) == AcceptedMove(0, 0.1, 3.0, 0.01)
