@@ -186,6 +186,8 @@ class EstimatedMoveMetrics:
         ``compute_metrics`` when the record covers T and the hold window, else
         ``partial_metrics`` (a move stopped or cancelled).
         """
+        if end_sample - self.start_sample < self.step:
+            return {}
         try:
             trajectory, _ = sampled_trajectory(self.samples, self.start_sample, end_sample,
                                                self.config, fill_gaps=True, step=self.step)

@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from crane_core.controller import CosineProfile
-from crane_core.metrics import compute_metrics, IDLE_HISTORY, METRIC_KEYS, MoveMetrics
+from crane_core.metrics import (compute_metrics, EstimatedMoveMetrics, IDLE_HISTORY, METRIC_KEYS,
+                                MoveMetrics)
 from crane_core.simulation import simulate, Trajectory
 
 
@@ -107,3 +108,27 @@ def test_a_move_announced_before_its_first_instant_is_measured(load):
     results = [metrics.add(n, (0.0,) * 4, 0.0) for n in range(1, end + 1)]
     assert all(r is None for r in results[:-1]) and results[-1] is not None
     assert not MoveMetrics().start(IDLE_HISTORY + 1, config, 0.01)    # too far ahead
+
+
+def test_a_controller_measures_its_move_from_its_estimates_and_commands(load):
+    # what a controller has on a real crane: the state every sensor period and the force it
+    # commanded each control period (here the batch run's, held over the period)
+    config = load('task.T=3', 'task.p_d=0.2', 'metrics.residual_window=1',
+                  'metrics.hold_window=0.5')
+    run = simulate(config, CosineProfile(config))
+    t_0 = config.timing.t_0
+    step, per_command = round(config.sensing.period / t_0), round(config.timing.t_c / t_0)
+    start, end = 400, 400 + len(run.state) - 1          # the move from plant sample 400 on
+    estimated = EstimatedMoveMetrics(config, config.mpc.alpha, start, step)
+    for n in range(0, len(run.state), step):
+        if n % per_command == 0 and n < len(run.actuating_force):
+            estimated.command(start + n, float(run.actuating_force[n]))
+        estimated.add(start + n, tuple(run.state[n]))
+    assert estimated.metrics(start + 5) == {}                   # no estimate after the start
+    metrics, expected = estimated.metrics(end), compute_metrics(run, config, config.mpc.alpha)
+    assert metrics['terminal_met'] is expected['terminal_met']    # the profile leaves swing
+    for key in ('final_position_m', 'final_velocity_mps', 'max_swing_rad', 'final_swing_rad'):
+        assert metrics[key] == pytest.approx(expected[key], abs=1e-4), key
+    assert metrics['energy_J'] == pytest.approx(expected['energy_J'], rel=0.01)
+    cut = estimated.metrics(start + round(1.0 / t_0))             # stopped 1 s in
+    assert cut['complete'] is False and cut['ended_at_s'] == pytest.approx(1.0)
