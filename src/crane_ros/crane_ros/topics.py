@@ -13,7 +13,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 
 RECORDED_BY_DEFAULT = [
     'state', 'actuating_force', 'disturbance', 'measurements', 'estimate', 'cmd/accel',
-    'cmd/force', 'cmd/velocity', 'plan', 'goal', 'goal/status', 'move/metrics', '/clock',
+    'cmd/force', 'cmd/velocity', 'plan', 'goal/status', 'move/metrics', '/clock',
     '/diagnostics', '/parameter_events']
 RECORDED_IN_HARDWARE_MODE = [topic for topic in RECORDED_BY_DEFAULT if topic not in (
     'actuating_force', 'disturbance', 'move/metrics', '/clock')]
