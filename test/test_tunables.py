@@ -19,6 +19,7 @@ import rclpy
 from crane_bag.reader import Bag
 from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.errors import GraphError
+from crane_bringup.orchestrate import node_executable
 from crane_bringup.replay import rerun
 from crane_core.config import config_value
 from crane_core.controller import config_for_goal
@@ -26,6 +27,8 @@ from crane_ros.parameters import config_backed, NODE_PARAMETERS
 
 TUNABLES = config_backed('crane_controller')
 SPECS = NODE_PARAMETERS['crane_controller']
+# installed where `ros2 run crane_ros crane_controller` finds it
+CONTROLLER = str(node_executable('controller_node'))
 KINDS = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
          str: ParameterType.PARAMETER_STRING}
 CALL_TIMEOUT_S = 10.0
@@ -160,7 +163,7 @@ def test_the_console_script_starts_from_a_params_file_that_sets_tunables(tmp_pat
                       '    mpc.solver: osqp\n')
     environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    node = subprocess.Popen(['crane_controller', '--ros-args', '--params-file', str(params)],
+    node = subprocess.Popen([CONTROLLER, '--ros-args', '--params-file', str(params)],
                             env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     context = rclpy.Context()
@@ -191,7 +194,7 @@ def test_the_console_script_starts_from_a_params_file_that_sets_tunables(tmp_pat
 def test_the_console_script_names_the_file_and_key_of_a_bad_tunable(tmp_path):
     params = tmp_path / 'controller.yaml'
     params.write_text('/**/crane_controller:\n  ros__parameters:\n    limits.a_max: 0.0\n')
-    finished = subprocess.run(['crane_controller', '--ros-args', '--params-file', str(params)],
+    finished = subprocess.run([CONTROLLER, '--ros-args', '--params-file', str(params)],
                               capture_output=True, text=True, timeout=60,
                               env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST'))
     assert finished.returncode == 2 and 'Traceback' not in finished.stderr
