@@ -1,5 +1,6 @@
 """``./crane up`` and its clients, as processes over DDS on a claimed free domain."""
 
+from contextlib import ExitStack
 import os
 from pathlib import Path
 import signal
@@ -50,15 +51,18 @@ def wait_complete(domain_id: int, timeout: float) -> float | None:
 
 
 class Up:
-    """A ``./crane up`` process on ``domain_id``, its output in a log file; always stopped."""
+    """A ``./crane COMMAND`` process (``up``) on ``domain_id``, its output in a log file.
 
-    def __init__(self, domain_id: int, out: Path, *arguments: str):
+    The fixture ``service`` always stops it.
+    """
+
+    def __init__(self, domain_id: int, out: Path, *arguments: str, command: str = 'up'):
         self.domain_id, self.out = domain_id, out
-        self.log = out / 'up.log'
+        self.log = out / f'{command}.log'
         out.mkdir(parents=True, exist_ok=True)
         with self.log.open('w') as log:
             self.process = subprocess.Popen(
-                [sys.executable, '-m', 'crane_bringup.cli', 'up', '--out', str(out),
+                [sys.executable, '-m', 'crane_bringup.cli', command, '--out', str(out),
                  *arguments], stdout=log, stderr=subprocess.STDOUT,
                 env=dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                          CRANE_CONFIG_DIR=str(CONFIG)))
@@ -80,12 +84,14 @@ class Up:
         raise AssertionError(f'up runs no {executable}')
 
     def stop(self) -> int:
+        """SIGTERM; its exit status, or SIGKILL after STOP_WAIT_S (TimeoutExpired raised)."""
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGTERM)
         try:
             return self.process.wait(STOP_WAIT_S)
         except subprocess.TimeoutExpired:
             self.process.kill()
+            self.process.wait(STOP_WAIT_S)
             raise
 
 
@@ -97,16 +103,17 @@ def use_domain(monkeypatch, domain_id: int) -> None:
 
 @pytest.fixture
 def service(domain_id, tmp_path, monkeypatch):
-    """Start ``./crane up ARGUMENTS`` on a free domain, this process's ROS on it too."""
-    use_domain(monkeypatch, domain_id)
-    started = []
+    """Start ``./crane up ARGUMENTS`` (or ``command``) on a free domain, this process's ROS too.
 
-    def start(*arguments: str) -> Up:
-        started.append(Up(domain_id, tmp_path / 'up', *arguments))
-        return started[-1]
-    yield start
-    for up in started:
-        up.stop()
+    Each is stopped at the end, the last started first, also when another's stop failed.
+    """
+    use_domain(monkeypatch, domain_id)
+    with ExitStack() as stops:
+        def start(*arguments: str, command: str = 'up') -> Up:
+            started = Up(domain_id, tmp_path / command, *arguments, command=command)
+            stops.callback(started.stop)
+            return started
+        yield start
 
 
 @pytest.fixture
@@ -237,3 +244,51 @@ def test_the_executables_start_with_a_params_file(domain_id, tmp_path, monkeypat
         controller.send_signal(signal.SIGINT)
         output, _ = controller.communicate(timeout=30.0)
     assert controller.returncode == 0, output
+
+
+def test_hardware_mode_as_a_user_runs_it_the_drive_emulator_up_and_moves(
+        service, domain_id, config):
+    """``./crane drive-emulator``, ``./crane up --hardware``, ``./crane move`` as processes.
+
+    The drive first, as on a crane (``up`` must not take it for another up's node); the
+    moves judged on the emulator's true state; SIGTERM to ``up`` mid-move rests the crane.
+    """
+    drive = service(command='drive-emulator')
+    assert watch_ground_truth(domain_id, lambda state: True, UP_WAIT_S), drive.text()
+    up = service('--hardware')
+    assert wait_complete(domain_id, UP_WAIT_S) is not None, up.text()
+    tolerance = config.metrics.velocity_tolerance
+    for target in (0.3, 0.0):
+        move = subprocess.Popen(
+            [sys.executable, '-m', 'crane_bringup.cli', 'move', '--to', str(target), '--in',
+             '4'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=dict(os.environ, CRANE_CONFIG_DIR=str(CONFIG)))
+        try:
+            during = crane(domain_id, 'status')
+            moved = move.communicate(timeout=60.0)
+        finally:
+            if move.poll() is None:
+                move.kill()
+                move.wait(STOP_WAIT_S)
+        assert during.returncode == 0 and 'crane_drive up' in during.stdout, during
+        # 0 only with the terminal constraints (1 mm, 1 mm/s, 1 mrad) met at T on the estimate,
+        # which the emulator's speed loop leaves a few mm/s short of: its crane lands after T
+        # (README, "Connecting a real crane"); a refusal or a lost controller is neither
+        assert (move.returncode == 0 and 'crane: done' in moved[0]) or (
+            move.returncode == 1 and 'crane: the move failed: missed:' in moved[1]), moved
+        assert watch_ground_truth(domain_id, lambda state: abs(state[0] - target) <= 0.005
+                                  and abs(state[1]) <= tolerance, 10.0), moved
+    # SIGTERM mid-move: the controller brakes the crane to rest through the drive first
+    with subprocess.Popen([sys.executable, '-m', 'crane_bringup.cli', 'move', '--to', '0.4',
+                           '--in', '5'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                          env=dict(os.environ, CRANE_CONFIG_DIR=str(CONFIG))) as interrupted:
+        try:
+            assert watch_ground_truth(domain_id, lambda state: state[0] >= 0.1, 30.0)
+            assert up.stop() == 0, up.text()
+        finally:
+            if interrupted.poll() is None:
+                interrupted.kill()
+    assert 'crane up: the crane was at rest at p =' in up.text(), up.text()
+    assert watch_ground_truth(domain_id, lambda state: abs(state[1]) <= tolerance, 5.0)
+    assert drive.stop() == 0, drive.text()
+    assert 'crane drive-emulator: crane_drive exited with status 0' in drive.text()

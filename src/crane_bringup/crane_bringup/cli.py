@@ -312,6 +312,23 @@ def run_up(args: argparse.Namespace) -> int:
         return 1
 
 
+def run_drive_emulator(args: argparse.Namespace) -> int:
+    """``./crane drive-emulator``: the emulated drive for hardware mode, in the foreground."""
+    from crane_bringup import orchestrate, service
+    from crane_core.drive_emulator import load_drive_config
+    drive_file = Path(args.file) if args.file else config_dir() / 'drive_emulator.yaml'
+    load_drive_config(drive_file)           # a bad file is named here, before anything starts
+    options = orchestrate.RunOptions(       # the drive's process: its out, domain, namespace
+        config_file=config_dir() / 'crane.yaml', scenario_file=None, overrides=[],
+        controller='mpc', mode='realtime', out=Path(args.out),
+        namespace=valid_namespace(args.namespace), hardware=True)
+    try:
+        return service.emulate_drive(options, drive_file)
+    except orchestrate.GraphError as error:
+        print(f'crane: {error}', file=sys.stderr)
+        return 1
+
+
 def run_switch(args: argparse.Namespace) -> int:
     from crane_bringup.service_clients import switch
     return switch(args.name, valid_namespace(args.namespace))
@@ -328,7 +345,7 @@ def up_destinations(args: argparse.Namespace) -> list[Destination]:
 
 
 def add_service_commands(commands) -> None:
-    """``up``, and its clients ``switch`` and ``status``, on the shell's ROS_DOMAIN_ID."""
+    """``up``, its drive emulator, its clients ``switch`` and ``status``: the shell's domain."""
     namespace_help = "the crane's namespace, as /crane1 (default: the root)"
     up = commands.add_parser('up', help='start the node set and keep it up, restarting a node '
                              'that dies, until SIGINT or SIGTERM (realtime)')
@@ -343,6 +360,13 @@ def add_service_commands(commands) -> None:
     up.add_argument('--out', default='out/up', help='output directory: the node logs, the '
                     'parameters (default out/up)')
     up.set_defaults(handler=run_up, alpha=None, destinations=up_destinations)
+    drive = commands.add_parser('drive-emulator', help='the emulated velocity-mode drive '
+                                'for ./crane up --hardware, until SIGINT or SIGTERM')
+    drive.add_argument('--namespace', default='', help=namespace_help)
+    drive.add_argument('--file', help='its configuration (default config/drive_emulator.yaml)')
+    drive.add_argument('--out', default='out/drive', help='output directory: its log, its '
+                       'parameters (default out/drive)')
+    drive.set_defaults(handler=run_drive_emulator, alpha=None, destinations=out_destination)
     switch = commands.add_parser('switch', help="set the running controller's "
                                  'controller_type (refused during a move)')
     switch.add_argument('name', choices=CONTROLLER_NAMES, metavar='NAME',
@@ -481,7 +505,11 @@ def run_recording_bench(args: argparse.Namespace) -> int:
 
 
 def run_hardware_bench(args: argparse.Namespace) -> int:
-    """Hardware mode against the drive emulator: MOVES nominal moves there and back."""
+    """Hardware mode against the drive emulator: MOVES nominal moves there and back.
+
+    Each sent as ``./crane move`` sends it (``move_command.move``); exit status 1 only when
+    the graph fails or a move is refused: the report says which moves met the target.
+    """
     from crane_bringup import hardware_bench, orchestrate
     if args.moves < 1:
         raise ConfigError('--moves', str(args.moves), 'must be at least 1')
@@ -492,9 +520,13 @@ def run_hardware_bench(args: argparse.Namespace) -> int:
         controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
     task = config.task
     targets = [task.p_d if move % 2 == 0 else 0.0 for move in range(args.moves)]
-    with hardware_bench.hardware_graph(options, config, config_dir() / 'nodes.yaml',
-                                       config_dir() / 'drive_emulator.yaml') as graph:
-        results = hardware_bench.run_moves(graph, targets, task.T)
+    try:
+        with hardware_bench.hardware_graph(options, config, config_dir() / 'nodes.yaml',
+                                           config_dir() / 'drive_emulator.yaml') as graph:
+            results = hardware_bench.run_moves(graph, targets, task.T)
+    except orchestrate.GraphError as error:
+        print(f'crane: the bench failed: {error}', file=sys.stderr)
+        return 1
     return report_bench(args, hardware_bench.format_report(results, task.T),
                         hardware_bench.summary(results))
 

@@ -11,8 +11,12 @@ controller holds until a new goal. A restarted recorder writes a new bag beside 
 (BAG_1, BAG_2, ...): a recorder refuses a bag that has files. At SIGINT or SIGTERM the
 controller stops first (it brakes the crane to rest), then, once the crane is at rest, the
 others one at a time, the recorder last (``orchestrate.Processes.stop``).
+
+``./crane drive-emulator`` (``emulate_drive``) is the other end of hardware mode: the drive
+emulator in a process of its own on the same shell's domain, until SIGINT or SIGTERM.
 """
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -23,11 +27,12 @@ import time as wall
 
 from crane_bringup.domain import environment_domain
 from crane_bringup.errors import GraphError
-from crane_bringup.orchestrate import (EXECUTABLES, exit_cause, params_file, Processes,
-                                       RECORDER, ros_environment, RunOptions, signals_held,
-                                       wait_at_rest)
-from crane_bringup.service_clients import CraneWatch
+from crane_bringup.orchestrate import (DRIVE_EMULATOR, EXECUTABLES, exit_cause, params_file,
+                                       Processes, RECORDER, ros_environment, RunOptions,
+                                       signals_held, start_drive_emulator, wait_at_rest)
+from crane_bringup.service_clients import CraneWatch, running_nodes, use_shell_domain
 from crane_core.config import CraneConfig
+from crane_ros.drive_emulator_node import DriveEmulatorNode
 from crane_ros.parameters import check_parameters_file
 
 BACKOFF_FIRST_S = 0.5       # the first restart of a node that died
@@ -83,15 +88,16 @@ class Service:
         hardware = options.hardware
         self.source = 'the estimator' if hardware else 'the simulator'
         self.watch = CraneWatch(config, options.namespace, 'estimate' if hardware else 'state')
+        names = options.nodes
         try:
-            running = self.watch.wait_for_nodes(DISCOVERY_S)
+            # another up's nodes, not the drive's: a drive is up before the stack it serves
+            running = self.watch.wait_for_nodes(DISCOVERY_S, [EXECUTABLES[n] for n in names])
             if running:
                 raise GraphError(
                     f'crane nodes already run in namespace {options.namespace or "/"} on '
                     f'ROS_DOMAIN_ID={options.domain_id}: {", ".join(running)}. Stop them '
                     '(their ./crane up), or use another --namespace or ROS_DOMAIN_ID')
             options.out.mkdir(parents=True, exist_ok=True)
-            names = options.nodes
             params = [nodes_yaml, params_file(options, config)]
             self.processes = Processes(options, params, ros_environment(options.domain_id),
                                        names)
@@ -158,12 +164,22 @@ class Service:
             flush=True)
 
 
-def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path) -> int:
-    """Run the service until SIGINT or SIGTERM; its exit status (GraphError if it cannot)."""
+@contextmanager
+def stop_requested():
+    """Yield an event that SIGINT and SIGTERM set (their handlers are restored after)."""
     stop = threading.Event()
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:
+        yield stop
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path) -> int:
+    """Run the service until SIGINT or SIGTERM; its exit status (GraphError if it cannot)."""
+    with stop_requested() as stop:
         service = Service(options, config, nodes_yaml)
         names = ', '.join(EXECUTABLES[name] for name in service.backoff)
         mode = 'hardware' if options.hardware else 'simulation'
@@ -174,6 +190,35 @@ def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path) -> int:
               flush=True)
         service.serve(stop)
         return service.stop()
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+
+
+def emulate_drive(options: RunOptions, drive_file: Path) -> int:
+    """Run the drive emulator (``drive_file``) until SIGINT or SIGTERM; the exit status.
+
+    Its own process (``crane_drive_emulator``, its log in OUT/logs) on the shell's
+    ROS_DOMAIN_ID (0 when unset) in ``options.namespace``, no domain claimed: ``./crane up
+    --hardware`` and ``./crane move`` of the same shell find it. Refused (GraphError) while a
+    drive already runs there: two drives would mix their measurements. 0 when it exited 0 at
+    the stop; 1, with the end of its log, when it died (a drive is not restarted behind the
+    controller's back).
+    """
+    with stop_requested() as stop:
+        options.domain_id = use_shell_domain()
+        where = (f'namespace {options.namespace or "/"} on '
+                 f'ROS_DOMAIN_ID={options.domain_id}')
+        if running_nodes(options.namespace, [DriveEmulatorNode.NAME], DISCOVERY_S):
+            raise GraphError(f'a drive emulator already runs in {where}: stop it, or use '
+                             'another --namespace or ROS_DOMAIN_ID')
+        options.out.mkdir(parents=True, exist_ok=True)
+        drive = start_drive_emulator(options, drive_file)
+        log = drive.logs / f'{DRIVE_EMULATOR}.log'
+        print(f'crane drive-emulator: {DriveEmulatorNode.NAME} ({drive_file}) in {where}; '
+              f'its log {log}; SIGINT or SIGTERM stops it', flush=True)
+        while not stop.wait(CHECK_S):
+            if drive.dead():
+                print(f'crane drive-emulator: {drive.exit_report(DRIVE_EMULATOR)}',
+                      file=sys.stderr, flush=True)
+                return 1
+        code = drive.stop()[DRIVE_EMULATOR]        # a second signal only sets ``stop`` again
+        print(f'crane drive-emulator: {DriveEmulatorNode.NAME} {exit_cause(code)}', flush=True)
+        return 0 if code == 0 else 1

@@ -69,16 +69,28 @@ class GraphClient(SpunNode):
         return sorted(name for name, namespace in self.node.get_node_names_and_namespaces()
                       if namespace == self.namespace and name in NODE_PARAMETERS)
 
-    def wait_for_nodes(self, timeout: float) -> list[str]:
-        """Wait ``timeout`` at most for crane nodes in the namespace; return those seen."""
-        self.wait_for(self.crane_nodes, timeout)
-        return self.crane_nodes()
+    def wait_for_nodes(self, timeout: float, names: list[str]) -> list[str]:
+        """Wait ``timeout`` at most for the crane nodes ``names`` in the namespace; those seen."""
+        def seen():
+            return [name for name in self.crane_nodes() if name in names]
+        self.wait_for(seen, timeout)
+        return seen()
 
     def endpoints(self, topic: str) -> tuple[list[str], list[str]]:
         """Return the names of the nodes that publish and that take ``topic``."""
         name = self.node.resolve_topic_name(topic)
         return ([info.node_name for info in self.node.get_publishers_info_by_topic(name)],
                 [info.node_name for info in self.node.get_subscriptions_info_by_topic(name)])
+
+
+def running_nodes(namespace: str, names: list[str], timeout: float) -> list[str]:
+    """Look ``timeout`` at most for the crane nodes ``names`` in ``namespace``; those seen."""
+    client = GraphClient('crane_look', namespace)
+    client._start()
+    try:
+        return client.wait_for_nodes(timeout, names)
+    finally:
+        client.close()
 
 
 class CraneWatch(GraphClient):
