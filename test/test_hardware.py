@@ -41,7 +41,11 @@ def test_three_moves_in_a_row_land_on_the_emulated_crane(hardware):
         results = run_moves(graph, [0.3, 0.0, 0.3], 4.0)
         assert graph.monitor.counter('deadline_misses') <= 3       # a loaded machine's
     assert graph.unclean_exits() == {}
-    for result in results:
+    for result in results:                  # each sent by ./crane move's client
+        # exit 1 only for the terminal constraints at T, which the drive's lag leaves short
+        assert result['exit_status'] == 0 and result['said'].startswith('crane: done') or (
+            result['exit_status'] == 1
+            and result['said'].startswith('crane: the move failed: missed:')), results
         assert abs(result['position_error_m']) <= POSITION_TARGET_M, results
         assert abs(result['swing_rad']) <= SWING_TARGET_RAD, results
 

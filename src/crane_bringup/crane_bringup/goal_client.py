@@ -83,6 +83,18 @@ class GoalClient:
                              f'{"accepted" if handle.accepted else "refused"} the goal')
         return status()
 
+    def accepted_since(self, sent: int, target: float, duration: float) -> AcceptedMove | None:
+        """Return the move to ``target`` in ``duration`` accepted on goal/status, if any.
+
+        Among the statuses from the ``sent``-th on (``received`` before the goal went out):
+        a goal another client sent (``./crane move``), whose answer this client only sees.
+        """
+        for index, message in reversed(self.statuses):
+            move = accepted_move(message) if index >= sent else None
+            if move is not None and (move.target, move.duration) == (target, duration):
+                return move
+        return None
+
     def send(self, target: float, duration: float, timeout: float, check,
              feedback=None) -> AcceptedMove:
         """Send the goal; return its move (GraphError with the reason if it was refused)."""

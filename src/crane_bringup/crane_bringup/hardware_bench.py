@@ -4,14 +4,18 @@ The estimator and the controller run in hardware mode (host clock, realtime, no 
 sensor node) against ``crane_drive``, the emulated velocity-mode drive in a process of its
 own (config/drive_emulator.yaml: 100 Hz best-effort measurements with jitter and dropouts,
 a speed loop of time constant tau). Moves go there and back, each from where the last one
-left the crane; each is judged on the emulator's true state at T + 1 s: the position error
-and the swing (target: within 5 mm and 2 mrad).
+left the crane, each sent by ``./crane move``'s client (``move_command.move``), as a user
+sends them; each is judged on the emulator's true state at T + 1 s: the position error and
+the swing (target: within 5 mm and 2 mrad), beside the move's exit status.
 """
 
 from contextlib import contextmanager
+import io
 from pathlib import Path
 
-from crane_bringup.orchestrate import Graph, RunOptions, start_drive_emulator
+from crane_bringup.errors import GraphError
+from crane_bringup.move_command import move
+from crane_bringup.orchestrate import Graph, GRAPH_TIMEOUT_S, RunOptions, start_drive_emulator
 from crane_core.config import CraneConfig
 
 SETTLE_S = 1.0              # a move is judged this long after its T
@@ -48,21 +52,37 @@ def judged_state(graph: Graph, start: int, duration: float, settle: float = SETT
 
 
 def run_moves(graph: Graph, targets: list[float], duration: float) -> list[dict]:
-    """Send each target in turn (``Monitor.send_goal``); return each move's errors at T + 1 s."""
-    results = []
+    """Send each target in turn (``move_command.move``); return each move's status and errors.
+
+    Its exit status and the line that says why; the errors of the true state at T + 1 s of
+    the move that the controller announced on goal/status (GraphError with the move's output
+    if it was not accepted).
+    """
+    monitor, results = graph.monitor, []
     for target in targets:
-        start = graph.send_goal(target, duration)
+        sent = monitor.goals.received
+        monitor.keep_from(monitor.latest_sample)         # the move starts after this sample
+        said = io.StringIO()
+        status = move(target, duration, graph.options.namespace, out=said, err=said)
+        if not monitor.wait_until(
+                lambda: monitor.goals.accepted_since(sent, target, duration) is not None,
+                GRAPH_TIMEOUT_S, graph.check_alive):
+            raise GraphError(f'the move to {target:g} m in {duration:g} s was not accepted '
+                             f'(./crane move exit status {status}):\n{said.getvalue()}')
+        start = monitor.goals.accepted_since(sent, target, duration).start_sample
         p, v, theta, _ = judged_state(graph, start, duration)
-        results.append({'target_m': target, 'position_error_m': p - target,
-                        'speed_mps': v, 'swing_rad': theta})
+        results.append({'target_m': target, 'exit_status': status,
+                        'said': said.getvalue().splitlines()[-1],   # its result's reason
+                        'position_error_m': p - target, 'speed_mps': v, 'swing_rad': theta})
     return results
 
 
 def format_report(results: list[dict], duration: float) -> str:
-    lines = [f'{"move":>4} {"p_d [m]":>8} {"p - p_d [mm]":>13} {"v [mm/s]":>9} '
-             f'{"swing [mrad]":>13}   (true state at T + {SETTLE_S:g} s, T = {duration:g} s)']
+    lines = [f'{"move":>4} {"p_d [m]":>8} {"exit":>4} {"p - p_d [mm]":>13} {"v [mm/s]":>9} '
+             f'{"swing [mrad]":>13}   (./crane move\'s exit status; the true state at '
+             f'T + {SETTLE_S:g} s, T = {duration:g} s)']
     for index, result in enumerate(results, 1):
-        lines.append(f'{index:>4} {result["target_m"]:>8.3f} '
+        lines.append(f'{index:>4} {result["target_m"]:>8.3f} {result["exit_status"]:>4} '
                      f'{1e3 * result["position_error_m"]:>13.3f} '
                      f'{1e3 * result["speed_mps"]:>9.3f} '
                      f'{1e3 * result["swing_rad"]:>13.3f}')
@@ -70,13 +90,15 @@ def format_report(results: list[dict], duration: float) -> str:
     lines.append(f'largest |p - p_d| {1e3 * totals["max_position_error_m"]:.3f} mm, largest '
                  f'|swing| {1e3 * totals["max_swing_rad"]:.3f} mrad; '
                  f'{totals["moves_within_target"]} of {len(results)} moves within '
-                 f'{1e3 * POSITION_TARGET_M:g} mm and {1e3 * SWING_TARGET_RAD:g} mrad')
+                 f'{1e3 * POSITION_TARGET_M:g} mm and {1e3 * SWING_TARGET_RAD:g} mrad; '
+                 f'{totals["moves_succeeded"]} of {len(results)} ./crane move exit 0')
     return '\n'.join(lines)
 
 
 def summary(results: list[dict]) -> dict:
-    """Return the bench's JSON: the moves, the worst errors and the moves within target."""
+    """Return the bench's JSON: the moves, the worst errors, the moves within target and exit 0."""
     return {'moves': results,
+            'moves_succeeded': sum(r['exit_status'] == 0 for r in results),
             'max_position_error_m': max(abs(r['position_error_m']) for r in results),
             'max_swing_rad': max(abs(r['swing_rad']) for r in results),
             'moves_within_target': sum(abs(r['position_error_m']) <= POSITION_TARGET_M

@@ -262,6 +262,10 @@ class Monitor(SpunNode):
         self.move_start = self.goals.send(target, duration, timeout, check).start_sample
         return self.move_start
 
+    def keep_from(self, sample: int) -> None:
+        """Keep the ground truth from ``sample`` on, for a move another client sends next."""
+        self.move_start = sample
+
     def answer_to(self, target: float, duration: float, timeout: float,
                   check) -> DiagnosticStatus:
         """Send the goal and return the controller's answer to it on goal/status."""
