@@ -67,6 +67,13 @@ metrics:
   swing_tolerance: 0.001     # |theta| at T [rad]
   residual_window: 2.0       # residual swing is the mean |theta| over [T - this, T] [s]
   hold_window: 3.0           # the run goes on this long after T, holding at p_d [s]
+  # A move_trolley goal succeeds when, settle_time after T (at the end of the hold if that is
+  # sooner), the estimate is this close to p_d and this still: what a crane operator asks of a
+  # move, looser than the paper's terminal constraints above, which a drive's own speed loop
+  # (a lag the model (14) does not know) can leave short at T. terminal_met still reports them.
+  goal_position_tolerance: 0.005  # |p - p_d| [m]
+  goal_swing_tolerance: 0.002     # |theta| [rad]
+  settle_time: 1.0                # [s] after T
 
 sensing:
   # measured: the hoist's rope-length encoder and a load cell report the steps of `changes`

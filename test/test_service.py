@@ -271,11 +271,7 @@ def test_hardware_mode_as_a_user_runs_it_the_drive_emulator_up_and_moves(
                 move.kill()
                 move.wait(STOP_WAIT_S)
         assert during.returncode == 0 and 'crane_drive up' in during.stdout, during
-        # 0 only with the terminal constraints (1 mm, 1 mm/s, 1 mrad) met at T on the estimate,
-        # which the emulator's speed loop leaves a few mm/s short of: its crane lands after T
-        # (README, "Connecting a real crane"); a refusal or a lost controller is neither
-        assert (move.returncode == 0 and 'crane: done' in moved[0]) or (
-            move.returncode == 1 and 'crane: the move failed: missed:' in moved[1]), moved
+        assert move.returncode == 0 and 'crane: done' in moved[0], moved
         assert watch_ground_truth(domain_id, lambda state: abs(state[0] - target) <= 0.005
                                   and abs(state[1]) <= tolerance, 10.0), moved
     # SIGTERM mid-move: the controller brakes the crane to rest through the drive first

@@ -168,13 +168,16 @@ class ParameterStep:
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    """Tolerances of the terminal constraints and the windows of the swing metrics."""
+    """Tolerances of the terminal constraints, the windows of the swing metrics, a goal's."""
 
     position_tolerance: float = _check(_positive)
     velocity_tolerance: float = _check(_positive)
     swing_tolerance: float = _check(_positive)
     residual_window: float = _check(_positive)
     hold_window: float = _check(_non_negative)
+    goal_position_tolerance: float = _check(_positive)
+    goal_swing_tolerance: float = _check(_positive)
+    settle_time: float = _check(_non_negative)
 
 
 PARAMETER_KNOWLEDGE = ('measured', 'unknown')

@@ -180,6 +180,28 @@ class EstimatedMoveMetrics:
         if sample >= self.start_sample:
             self.samples[sample] = (state, self.forces[acting] if acting >= 0 else 0.0)
 
+    def settled_sample(self) -> int:
+        """Return the sample a goal is judged at: settle_time after T, within the hold."""
+        metrics = self.config.metrics
+        return self.start_sample + round(
+            (self.config.task.T + min(metrics.settle_time, metrics.hold_window))
+            / self.config.timing.t_0)
+
+    def goal_reached(self) -> tuple[bool, tuple | None]:
+        """Say whether the goal is reached, and the estimate it was judged on (None: none).
+
+        The latest estimate at or before ``settled_sample`` within the goal tolerances of
+        p_d and of zero swing.
+        """
+        settled = self.settled_sample()
+        earlier = [sample for sample in self.samples if sample <= settled]
+        if not earlier:
+            return False, None
+        state = self.samples[max(earlier)][0]
+        metrics = self.config.metrics
+        return (abs(state[0] - self.config.task.p_d) <= metrics.goal_position_tolerance
+                and abs(state[2]) <= metrics.goal_swing_tolerance), state
+
     def metrics(self, end_sample: int) -> dict:
         """Return the move's metrics over [start, end_sample]; {} without two estimates.
 

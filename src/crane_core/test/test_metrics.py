@@ -132,3 +132,23 @@ def test_a_controller_measures_its_move_from_its_estimates_and_commands(load):
     assert metrics['energy_J'] == pytest.approx(expected['energy_J'], rel=0.01)
     cut = estimated.metrics(start + round(1.0 / t_0))             # stopped 1 s in
     assert cut['complete'] is False and cut['ended_at_s'] == pytest.approx(1.0)
+
+
+def test_a_goal_is_judged_settle_time_after_t_within_the_goal_tolerances(coarse):
+    """T = 2 s, settle 1 s: the estimate of 3 s (or the latest before it) decides the goal."""
+    config = coarse
+    estimated = EstimatedMoveMetrics(config, 0.5, 0, 1)
+    assert estimated.goal_reached() == (False, None)              # no estimate yet
+    for sample, position, swing in ((4, 1.0, 0.0), (5, 0.997, 0.0015), (6, 1.02, 0.0)):
+        estimated.add(sample, (position, 0.0, swing, 0.0))     # 2 s, 2.5 s, 3 s
+    assert estimated.goal_reached() == (False, (1.02, 0.0, 0.0, 0.0))   # 20 mm off at 3 s
+    estimated.samples.pop(6)
+    assert estimated.goal_reached() == (True, (0.997, 0.0, 0.0015, 0.0))    # 3 mm, 1.5 mrad
+    estimated.add(5, (1.0, 0.0, 0.0025, 0.0))
+    assert estimated.goal_reached()[0] is False                   # 2.5 mrad of swing
+
+
+def test_a_goal_is_judged_at_the_end_of_the_hold_if_it_is_sooner(load):
+    config = load('timing.t_0=0.5', 'timing.t_c=0.5', 'task.T=2', 'metrics.hold_window=1',
+                  'metrics.settle_time=5', 'sensing.period=0.5')
+    assert EstimatedMoveMetrics(config, 0.5, 10, 1).settled_sample() == 10 + 6

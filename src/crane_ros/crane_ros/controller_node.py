@@ -418,7 +418,9 @@ class ControllerNode(CraneNode):
     def _end_goal_if_due(self, instant: int, observed_at: int) -> None:
         """End the goal at the end of its hold, or, stopped, once the crane is at rest.
 
-        Success is the terminal constraints (29) met on the estimate at T.
+        Success is the estimate within the goal tolerances of p_d ``settle_time`` after T
+        (``EstimatedMoveMetrics.goal_reached``); the terminal constraints (29) at T are in the
+        metrics (``terminal_met``).
         """
         move, goal = self.move, self.goal
         if move.stopping is not None:
@@ -429,15 +431,16 @@ class ControllerNode(CraneNode):
                                f'stopped at rest: {move.stop_reason}', observed_at)
         elif observed_at >= goal.finish_sample:
             metrics = goal.metrics.metrics(goal.finish_sample)
+            reached, state = goal.metrics.goal_reached()
             tolerances = self.config.metrics
-            reason = (f'at p = {metrics["final_position_m"]:.6g} m, v = '
-                      f'{metrics["final_velocity_mps"]:.3g} m/s, swing '
-                      f'{metrics["final_swing_rad"]:.3g} rad at T (estimated; the terminal '
-                      f'constraints are {tolerances.position_tolerance:g} m, '
-                      f'{tolerances.velocity_tolerance:g} m/s, '
-                      f'{tolerances.swing_tolerance:g} rad)')
-            self._end_goal('succeeded' if metrics['terminal_met'] else 'aborted',
-                           ('arrived ' if metrics['terminal_met'] else 'missed: ') + reason,
+            judged = (f'at T + {min(tolerances.settle_time, tolerances.hold_window):g} s'
+                      + (f': p = {state[0]:.6g} m, swing {state[2]:.3g} rad' if state else
+                         ': no estimate') + f' (goal tolerances '
+                      f'{tolerances.goal_position_tolerance:g} m, '
+                      f'{tolerances.goal_swing_tolerance:g} rad); terminal constraints at T '
+                      f'{"met" if metrics.get("terminal_met") else "missed"} (estimated)')
+            self._end_goal('succeeded' if reached else 'aborted',
+                           ('arrived ' if reached else 'missed: ') + judged,
                            goal.finish_sample, metrics)
 
     def _end_goal(self, outcome: str, reason: str, end_sample: int,
