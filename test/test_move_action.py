@@ -97,6 +97,24 @@ def test_a_cancel_brings_the_crane_to_rest_within_v_max_over_a_max(graph):
     assert abs(samples[answered_at][0][1]) <= config.metrics.velocity_tolerance
 
 
+def test_a_realtime_goal_starts_at_the_instant_it_asks_for_and_not_in_the_past(
+        graph, short_move):
+    config, running = graph(*short_move, mode='realtime')
+    t_0 = config.timing.t_0
+    with running:
+        running.wait_connected()
+        monitor, goals = running.monitor, running.monitor.goals
+        past = monitor.clock.stamp(max(1, monitor.latest_sample - round(1.0 / t_0)))
+        with pytest.raises(GraphError, match=r'goal rejected: the goal asks to start at'):
+            goals.send(0.2, 3.0, WAIT_S, running.check_alive, start=past)
+        asked = monitor.latest_sample + round(0.5 / t_0)
+        move_ = goals.send(0.2, 3.0, WAIT_S, running.check_alive,
+                           start=monitor.clock.stamp(asked))
+        result, status = goals.wait_result(WAIT_S, running.check_alive)
+    assert move_.start_sample == asked and result.start_sample == asked
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.reason
+
+
 def test_crane_move_sends_the_goal_shows_progress_and_succeeds(graph, short_move):
     _, running = graph(*short_move, mode='realtime')
     with running:

@@ -3,11 +3,12 @@ project(crane_interfaces)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(diagnostic_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "action/MoveTrolley.action"
-  DEPENDENCIES diagnostic_msgs
+  DEPENDENCIES builtin_interfaces diagnostic_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -8,6 +8,7 @@ that came after it sent the goal. Used by the run's monitor and by ``./crane mov
 
 from collections import deque
 
+from builtin_interfaces.msg import Time
 from crane_interfaces.action import MoveTrolley
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.action import ActionClient
@@ -51,14 +52,17 @@ class GoalClient:
             raise GraphError(f'no move_trolley action server (crane_controller) within '
                              f'{timeout:.0f} s in namespace {self.spun.node.get_namespace()!r}')
 
-    def request(self, target: float, duration: float, timeout: float, check, feedback=None):
+    def request(self, target: float, duration: float, timeout: float, check, feedback=None,
+                start: Time | None = None):
         """Send the goal; return its handle once the controller accepted or refused it.
 
+        ``start``: the instant the move is to start (realtime), else as soon as it is ready.
         An accepted goal's handle and result future are kept (``handle``, ``result``).
         """
         self.wait_server(timeout, check)
         handle = self._wait(self.action.send_goal_async(
-            MoveTrolley.Goal(target_position=float(target), duration=float(duration)),
+            MoveTrolley.Goal(target_position=float(target), duration=float(duration),
+                             start=start or Time()),
             feedback_callback=feedback), timeout, check, 'the goal')
         if handle.accepted:
             self.handle, self.result = handle, handle.get_result_async()
@@ -66,13 +70,13 @@ class GoalClient:
         return handle
 
     def answer(self, target: float, duration: float, timeout: float, check,
-               feedback=None) -> DiagnosticStatus:
+               feedback=None, start: Time | None = None) -> DiagnosticStatus:
         """Send the goal; return the controller's answer to it on goal/status.
 
         OK: accepted, the move announced (``accepted_move``); ERROR: refused with the reason.
         """
         sent = self.received
-        handle = self.request(target, duration, timeout, check, feedback)
+        handle = self.request(target, duration, timeout, check, feedback, start)
         uuid = goal_id(handle) if handle.accepted else ''
 
         def status():
@@ -96,9 +100,9 @@ class GoalClient:
         return None
 
     def send(self, target: float, duration: float, timeout: float, check,
-             feedback=None) -> AcceptedMove:
+             feedback=None, start: Time | None = None) -> AcceptedMove:
         """Send the goal; return its move (GraphError with the reason if it was refused)."""
-        status = self.answer(target, duration, timeout, check, feedback)
+        status = self.answer(target, duration, timeout, check, feedback, start)
         move = accepted_move(status)
         if move is None:
             raise GraphError(status.message)

@@ -58,6 +58,11 @@ from crane_ros.runtime import (ConfigParameters, CraneNode, declare, main_for,
 BRAKE_SETTLE_S = 2.0       # at a stop signal: the braking may take this long beyond v / a_max
 
 
+def start_lead(config: CraneConfig, controller) -> int:
+    """Return the plant samples by which a realtime move's first command is prepared ahead."""
+    return round(controller.period / config.timing.t_0) if config.timing.prepare_ahead else 0
+
+
 class ControllerNode(CraneNode):
     NAME = 'crane_controller'
 
@@ -191,12 +196,35 @@ class ControllerNode(CraneNode):
             if self.estimate is not None:
                 sample, state, _ = self.estimate
                 controller = start_controller(self.controller_type, config, self.alpha, state)
+            requested = self._requested_start(goal, config, controller)
         except (InfeasibleTaskError, ValueError) as error:
             self._reject(str(error), target, duration)
             return GoalResponse.REJECT
         now = controller is not None and self._can_start_at(sample)
-        self.starting = (config, controller if now else None)
+        self.starting = (config, controller if now else None, requested)
         return GoalResponse.ACCEPT
+
+    def _requested_start(self, goal, config: CraneConfig, controller) -> int | None:
+        """Return the sample the goal asks its move to start at; None: as soon as it is ready.
+
+        Realtime only (a lockstep move starts at the instant the plant waits at), from the
+        latest estimate plus the lead to 1 s ahead of the clock (InfeasibleTaskError if not):
+        a re-run of a recorded move starts it where it started.
+        """
+        requested = self.clock.sample(goal.start)
+        if requested == 0:
+            return None
+        if self.mode != 'realtime' or controller is None:
+            raise InfeasibleTaskError('a start time is taken in realtime only, once an '
+                                      'estimate came')
+        t_0 = config.timing.t_0
+        earliest = max(self.estimate[0], self.clock_at_estimate) + start_lead(config,
+                                                                              controller)
+        if requested < earliest or self.stamp_impossible(requested, self.clock):
+            raise InfeasibleTaskError(
+                f'the goal asks to start at {requested * t_0:.4f} s: it must be from '
+                f'{earliest * t_0:.4f} s (the latest estimate plus a period) to 1 s ahead')
+        return requested
 
     def _reject(self, reason: str, target: float, duration: float, goal_id: str = '') -> None:
         self.status_publisher.publish(rejected_status(self.get_name(), reason, target, duration,
@@ -206,8 +234,8 @@ class ControllerNode(CraneNode):
 
     def _on_accepted(self, handle) -> None:
         """Start the accepted goal's move now, or (lockstep) at the next instant it can."""
-        (config, controller), self.starting = self.starting, None
-        self.goal = GoalRun(handle)
+        (config, controller, requested), self.starting = self.starting, None
+        self.goal = GoalRun(handle, requested)
         self.results[self.goal.id] = self.goal
         handle.execute()
         if controller is None:
@@ -243,16 +271,17 @@ class ControllerNode(CraneNode):
                received: float) -> None:
         """Start the goal's move from the estimate of ``sample`` and announce it."""
         start = sample                  # lockstep: the plant waits there (_can_start_at)
-        if self.mode == 'realtime':
+        if self.mode == 'realtime' and self.goal.requested_start is not None:
+            start = self.goal.requested_start
+        elif self.mode == 'realtime':
             # the move starts once its plan is ready, a period ahead, so that its first command
             # is at the drive on time too: from the later of the estimate's sample and the sim
             # clock when the estimate came, plus the wall time since (the clock this node has
             # stands still while the plan is made: /clock waits behind it; and the first
             # estimates after discovery can come late)
-            t_0 = config.timing.t_0
-            lead = round(controller.period / t_0) if config.timing.prepare_ahead else 0
-            waited = math.ceil((wall.perf_counter() - received) / t_0)
-            start = max(sample, self.clock_at_estimate) + waited + lead
+            waited = math.ceil((wall.perf_counter() - received) / config.timing.t_0)
+            start = max(sample, self.clock_at_estimate) + waited + start_lead(config,
+                                                                              controller)
         self.move = Move(config, controller, start, commanded=self.commanded)
         self.parameters = MeasuredParameters(self.config)
         self.next_instant = start

@@ -24,8 +24,9 @@ def goal_id(handle) -> str:
 class GoalRun:
     """One accepted goal: its handle, the future its execute callback awaits, its metrics."""
 
-    def __init__(self, handle):
+    def __init__(self, handle, requested_start: int | None = None):
         self.handle = handle
+        self.requested_start = requested_start  # the sample the goal asks to start at
         self.id = goal_id(handle)
         self.result = Future()              # MoveTrolley.Result, set once by ``end``
         self.metrics: EstimatedMoveMetrics | None = None     # from the move's start
