@@ -18,11 +18,11 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from crane_bringup.errors import GraphError
 from crane_core.config import CraneConfig
-from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
+from crane_ros.messages import (goal_message, ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
 from crane_ros.parameters import NODE_PARAMETERS
 
@@ -253,13 +253,8 @@ class Monitor(SpunNode):
 
     def send_goal(self, target: float, duration: float, timeout: float, check) -> int:
         """Publish the goal and wait for its status; return the move's first sample."""
-        goal = JointTrajectory(joint_names=['trolley'])
-        point = JointTrajectoryPoint(positions=[target])
-        point.time_from_start.sec = int(duration)
-        point.time_from_start.nanosec = round((duration - int(duration)) * 1e9)
-        goal.points.append(point)
         self.latencies_ms = []
-        status = self.answer_to(goal, timeout, check)
+        status = self.answer_to(goal_message(target, duration), timeout, check)
         if status.level != DiagnosticStatus.OK:
             raise GraphError(status.message)
         self.move_start = int(dict((v.key, v.value) for v in status.values)['start_sample'])

@@ -2,7 +2,8 @@
 
 Subscribes ``estimate`` (sensor_msgs/JointState) and ``goal`` (trajectory_msgs/JointTrajectory:
 the last point's trolley position is the target p_d [m], its time_from_start the duration
-T [s]). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
+T [s]; in realtime a nonzero header.stamp is the time the move starts, as a re-run of a
+recorded move needs). Publishes ``cmd/accel`` (geometry_msgs/AccelStamped) and ``cmd/force``
 (geometry_msgs/WrenchStamped) every controller period, ``plan`` (JointTrajectory, the MPC's
 predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted with the
 move's start, target, duration and alpha; ERROR rejected with the reason) and health on
@@ -156,23 +157,13 @@ class ControllerNode(CraneNode):
             sample, state, received = self.estimate
             controller = start_controller(self.controller_type, config, self.alpha, state)
         except (InfeasibleTaskError, ValueError, IndexError) as error:
-            self.status_publisher.publish(DiagnosticStatus(
-                level=DiagnosticStatus.ERROR, name=self.get_name(),
-                message=f'goal rejected: {error}'))
-            self.get_logger().error(f'goal rejected: {error}')
-            self.rejected_goals += 1
+            self._reject(str(error))
             return
         start = sample                  # lockstep: the plant waits there (_can_start_at)
         if self.mode == 'realtime':
-            # the move starts once its plan is ready, a period ahead, so that its first command
-            # is at the drive on time too: from the later of the estimate's sample and the sim
-            # clock when the estimate came, plus the wall time since (the clock this node has
-            # stands still while the plan is made: /clock waits behind it; and the first
-            # estimates after discovery can come late)
-            t_0 = config.timing.t_0
-            lead = round(controller.period / t_0) if config.timing.prepare_ahead else 0
-            waited = math.ceil((wall.perf_counter() - received) / t_0)
-            start = max(sample, self.clock_at_estimate) + waited + lead
+            start = self._realtime_start(message, config, controller)
+            if start is None:
+                return
         self.move = Move(config, controller, start, commanded=self.commanded)
         self.parameters = MeasuredParameters(self.config)
         self.next_instant = start
@@ -186,6 +177,38 @@ class ControllerNode(CraneNode):
         else:
             self._command(start, state, start, received)
             self.handled_estimate = sample
+
+    def _realtime_start(self, message: JointTrajectory, config, controller) -> int | None:
+        """Return the sample a realtime move starts at; None if its requested start is refused.
+
+        The move starts once its plan is ready, a period ahead, so that its first command is
+        at the drive on time too: from the later of the estimate's sample and the sim clock
+        when the estimate came, plus the wall time since (the clock this node has stands
+        still while the plan is made: /clock waits behind it; and the first estimates after
+        discovery can come late). A goal stamped with a time (JointTrajectory's header.stamp:
+        when the trajectory starts, 0 = now) starts then, as a re-run of a recorded move
+        does; a stamp before the estimate's time plus the lead, or beyond 1 s ahead, is refused.
+        """
+        sample, _, received = self.estimate
+        t_0 = config.timing.t_0
+        lead = round(controller.period / t_0) if config.timing.prepare_ahead else 0
+        earliest = max(sample, self.clock_at_estimate) + lead
+        requested = self.clock.sample(message.header.stamp)
+        if requested == 0:
+            return earliest + math.ceil((wall.perf_counter() - received) / t_0)
+        if requested < earliest or self.stamp_impossible(requested, self.clock):
+            self._reject(f'the goal is stamped to start at {requested * t_0:.4f} s: it must be '
+                         f'from {earliest * t_0:.4f} s (the latest estimate plus a period) to '
+                         '1 s ahead of the clock')
+            return None
+        return requested
+
+    def _reject(self, reason: str) -> None:
+        self.status_publisher.publish(DiagnosticStatus(
+            level=DiagnosticStatus.ERROR, name=self.get_name(),
+            message=f'goal rejected: {reason}'))
+        self.get_logger().error(f'goal rejected: {reason}')
+        self.rejected_goals += 1
 
     def _catch_up(self, sample: int, state, received: float) -> None:
         """Lockstep: command the instant ``sample`` the plant waits at, and prepare the next.

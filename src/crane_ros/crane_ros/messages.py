@@ -18,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_core.plant import physical
 
@@ -202,6 +203,22 @@ def goal_of(message) -> tuple[float, float]:
         raise ValueError('the goal point has no position for the trolley joint')
     return (point.positions[index],
             point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec)
+
+
+def goal_message(target: float, duration: float, start=None):
+    """Return the goal to p_d = ``target`` [m] in T = ``duration`` [s] (JointTrajectory).
+
+    ``start`` (builtin_interfaces/Time), as header.stamp: when the move starts; None or 0:
+    as soon as the controller can (a realtime re-run gives the recorded start).
+    """
+    goal = JointTrajectory(joint_names=['trolley'])
+    if start is not None:
+        goal.header.stamp = start
+    point = JointTrajectoryPoint(positions=[float(target)])
+    point.time_from_start.sec = int(duration)
+    point.time_from_start.nanosec = round((duration - int(duration)) * 1e9)
+    goal.points.append(point)
+    return goal
 
 
 class AcceptedMove(NamedTuple):
