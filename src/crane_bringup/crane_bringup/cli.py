@@ -320,11 +320,23 @@ def run_replay(args: argparse.Namespace) -> int:
         except orchestrate.GraphError as error:
             print(f'crane: the re-run failed: {error}', file=sys.stderr)
             return 1
-        print(f'{bag.path} re-run through a fresh estimator and controller '
+        print(f'{bag.path} ({result.mode}) re-run through a fresh estimator and controller '
               f'(ROS_DOMAIN_ID={result.domain_id}; logs in {Path(args.out) / "logs"}):')
+        outside = result.outside(args.tolerance)
+        print(f'  {"topic":<13}{"instant_s":>10}{"recorded":>14}{"re-run":>14}{"difference":>12}')
+        for pair in result.pairs:
+            mark = '  *' if pair in outside else ''
+            print(f'  {pair.topic:<13}{pair.sample * result.t_0:>10.4f}{pair.recorded:>14.6g}'
+                  f'{pair.rerun:>14.6g}{pair.difference:>12.3g}{mark}')
         print(f'  command instants compared  {result.compared}')
-        print(f'  max |accel difference|     {result.max_accel_difference:.3g} m/s^2')
-        print(f'  max |force difference|     {result.max_force_difference:.3g} N')
+        for topic, (_, _, unit) in replay.COMMAND_TOPICS.items():
+            largest = result.largest(topic)
+            if largest is not None:
+                print(f'  max |{topic} difference|  {largest.difference:.3g} {unit} at '
+                      f'{largest.sample * result.t_0:.4f} s')
+        print(f'  outside the tolerance      {len(outside)} (* above)')
+        print(f'  first estimate difference  {result.first_estimate_difference:.3g} (fresh '
+              'against recorded; not 0: the recorder missed measurements the estimator took)')
         if result.lost_from is not None:
             print(f'  the bag lost measurements  from sample {result.lost_from} (a best-effort '
                   'sensor, or a recorder too far behind): the re-run stops there')

@@ -17,7 +17,7 @@ import time as wall
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import AccelStamped, WrenchStamped
+from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -28,16 +28,19 @@ from crane_bag.qos import playback_profile
 from crane_bag.reader import Bag, BagMessage
 from crane_bringup.domain import claim_domain
 from crane_bringup.monitor import CHECK_S, SpunNode
-from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, params_file, Processes,
-                                       ros_environment, RunOptions)
+from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, params_file,
+                                       Processes, ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
-from crane_ros.messages import (accepted_move, EVERY_MEASUREMENT_QOS, LATCHED_QOS,
-                                RELIABLE_QOS, SampleClock, stamp_ns)
+from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
+                                goal_message, LATCHED_QOS, read_joint_state, RELIABLE_QOS,
+                                SampleClock, stamp_ns)
 from crane_ros.topics import message_class, profile_from_dict
 
 CLOCK_TOPIC = '/clock'
 RERUN_NODES = ('estimator_node', 'controller_node')
+# realtime: the fresh nodes run at the feed's pace; the controller's watchdog must not stop it
+RERUN_ESTIMATE_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -139,19 +142,64 @@ class Player(SpunNode):
 
 
 @dataclass
+class CommandPair:
+    """One command instant of a re-run: what the bag holds and what the fresh nodes sent."""
+
+    topic: str                     # the command topic's suffix: cmd/accel, ...
+    sample: int                    # the instant, in plant samples
+    recorded: float
+    rerun: float
+
+    @property
+    def difference(self) -> float:
+        return abs(self.rerun - self.recorded)
+
+
+# command topic -> (message type, its value, unit); cmd/velocity for velocity-mode drives
+COMMAND_TOPICS = {
+    'cmd/accel': (AccelStamped, lambda message: message.accel.linear.x, 'm/s^2'),
+    'cmd/force': (WrenchStamped, lambda message: message.wrench.force.x, 'N'),
+    'cmd/velocity': (TwistStamped, lambda message: message.twist.linear.x, 'm/s'),
+}
+PACING = ('cmd/accel', 'cmd/force')    # every controller sends these: the feed waits on them
+
+
+@dataclass
 class RerunResult:
     domain_id: int                 # the ROS domain the fresh nodes ran on
-    compared: int                  # command instants compared
+    mode: str                      # the recorded run's: lockstep or realtime
+    t_0: float                     # [s] a plant sample
+    pairs: list[CommandPair]       # every command compared, by topic and instant
     missing: list[int]             # recorded command samples the fresh nodes did not answer
     beyond_the_bag: int            # recorded commands whose measurements the bag lacks
     lost_from: int | None          # the first measurement sample the recording lost, if any
     after_the_move: int            # recorded commands after the move's hold: not compared
-    max_accel_difference: float    # [m/s^2]
-    max_force_difference: float    # [N]
+    first_estimate_difference: float   # fresh vs recorded, largest component, first one fed
+
+    @property
+    def compared(self) -> int:
+        """Command instants compared."""
+        return len({pair.sample for pair in self.pairs})
+
+    def largest(self, topic: str) -> CommandPair | None:
+        return max((pair for pair in self.pairs if pair.topic == topic),
+                   key=lambda pair: pair.difference, default=None)
+
+    @property
+    def max_accel_difference(self) -> float:    # [m/s^2]
+        pair = self.largest('cmd/accel')
+        return math.inf if pair is None else pair.difference
+
+    @property
+    def max_force_difference(self) -> float:    # [N]
+        pair = self.largest('cmd/force')
+        return math.inf if pair is None else pair.difference
+
+    def outside(self, tolerance: float) -> list[CommandPair]:
+        return [pair for pair in self.pairs if not pair.difference <= tolerance]
 
     def within(self, tolerance: float) -> bool:
-        return not self.missing and self.compared > 0 and max(
-            self.max_accel_difference, self.max_force_difference) <= tolerance
+        return not self.missing and self.compared > 0 and not self.outside(tolerance)
 
 
 def first_lost_sample(samples: list[int], step: int) -> int | None:
@@ -182,43 +230,108 @@ def recorded_config(bag: Bag, overrides: list[str], out: Path) -> tuple[Path, Cr
     return path, config
 
 
-class RerunDriver(SpunNode):
-    """Feeds the recorded measurements and goal to the fresh nodes; collects their commands.
+@dataclass
+class Recorded:
+    """What a re-run takes from a bag: the feed, the moves and the commands to compare."""
 
-    A measurement goes out once the fresh controller has sent the command of the interval it
-    closes, as the estimator would hold it otherwise (``wait_for_commands``): the same rule,
-    so the fresh nodes see what the recorded ones saw, in the same order.
+    measurements: list[tuple[BagMessage, int]]   # in log order, with their samples
+    moves: list[AcceptedMove]                    # accepted, in order
+    decided_on: dict[int, int]                   # realtime: move start -> estimate sample
+    commands: dict[str, dict[int, float]]        # topic suffix -> instant -> value
+    estimated: dict[int, tuple]                  # sample -> recorded estimate (p, v, ...)
+
+
+def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
+    """Read the measurements, estimates, accepted moves and commands of a bag, in log order.
+
+    The estimate a realtime move was decided on is the latest one recorded before its
+    acceptance on goal/status (the controller decides on its latest estimate).
+    """
+    suffixes = ('measurements', 'estimate', 'goal/status', *COMMAND_TOPICS)
+    names = {}
+    for suffix in suffixes:
+        name = next((t.name for t in bag.topics if t.name.endswith('/' + suffix)), None)
+        if name is not None:
+            names[name] = suffix
+    missing = [suffix for suffix in ('measurements', 'goal/status', *PACING)
+               if suffix not in names.values()]
+    if missing:
+        raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
+    recorded = Recorded([], [], {}, {}, {})
+    latest_estimate = None
+    for message in bag.messages(list(names)):
+        suffix = names[message.topic]
+        if suffix == 'measurements':
+            recorded.measurements.append((message, clock.sample_at(stamp_ns(message.data))))
+        elif suffix == 'estimate':
+            estimate = read_joint_state(message.data)
+            latest_estimate = clock.sample_at(estimate.stamp_ns)
+            recorded.estimated[latest_estimate] = estimate.position + estimate.velocity
+        elif suffix == 'goal/status':
+            move = accepted_move(deserialize_message(message.data, DiagnosticStatus))
+            if move is not None:
+                recorded.moves.append(move)
+                recorded.decided_on[move.start_sample] = latest_estimate
+        else:
+            kind, value, _ = COMMAND_TOPICS[suffix]
+            command = deserialize_message(message.data, kind)
+            recorded.commands.setdefault(suffix, {})[clock.sample(command.header.stamp)] = \
+                value(command)
+    if not recorded.moves:
+        raise GraphError(f'{bag.path} holds no accepted move on goal/status')
+    return recorded
+
+
+class RerunDriver(SpunNode):
+    """Feeds the recorded measurements and moves to the fresh nodes; collects their commands.
+
+    Lockstep: a measurement goes out once the fresh controller has sent the command of the
+    interval it closes, as the estimator would hold it otherwise (``wait_for_commands``).
+    Realtime: each measurement goes out once the estimate of the one before is in, and the
+    command a recorded estimate answered (the first at or after its instant less the lead,
+    the realtime controller's rule) before the next: so the fresh nodes take the estimates
+    and commands in the recorded order, whatever the time each takes here.
     """
 
-    def __init__(self, config: CraneConfig, period: float):
+    def __init__(self, config: CraneConfig, period: float, topics: list[str]):
         super().__init__('crane_rerun')
         self.clock = SampleClock(config.timing.t_0)
         self.delay_samples = round(config.sensing.delay / config.timing.t_0)
         self.samples_per_command = round(period / config.timing.t_0)
-        self.accels: dict[int, float] = {}
-        self.forces: dict[int, float] = {}
+        self.lead = self.samples_per_command if config.timing.prepare_ahead else 0
+        self.commands: dict[str, dict[int, float]] = {topic: {} for topic in topics}
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
         self.goal = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
-        self.node.create_subscription(AccelStamped, 'cmd/accel', self._on_accel, RELIABLE_QOS)
-        self.node.create_subscription(WrenchStamped, 'cmd/force', self._on_force, RELIABLE_QOS)
-        self.estimates = 0
+        for topic in topics:
+            kind, value, _ = COMMAND_TOPICS[topic]
+            self.node.create_subscription(kind, topic, self._collector(topic, value),
+                                          RELIABLE_QOS)
+        self.estimates: dict[int, tuple] = {}      # sample -> fresh (p, theta, v, omega)
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
         self._start()
 
     def _on_estimate(self, message: JointState) -> None:
-        self.estimates += 1
+        self.estimates[self.clock.sample(message.header.stamp)] = (*message.position,
+                                                                   *message.velocity)
         self._notify()
 
-    def _on_accel(self, message: AccelStamped) -> None:
-        self.accels[self.clock.sample(message.header.stamp)] = message.accel.linear.x
-        self._notify()
+    def _collector(self, topic: str, value):
+        def collect(message) -> None:
+            self.commands[topic][self.clock.sample(message.header.stamp)] = value(message)
+            self._notify()
+        return collect
 
-    def _on_force(self, message: WrenchStamped) -> None:
-        self.forces[self.clock.sample(message.header.stamp)] = message.wrench.force.x
-        self._notify()
+    def send_goal(self, move: AcceptedMove) -> None:
+        """Send the recorded move: p_d and T, and in realtime its start (the one goal path)."""
+        self.goal.publish(goal_message(move.target, move.duration,
+                                       self.clock.stamp(move.start_sample)))
+
+    def answered(self, instant: int) -> bool:
+        """Whether the fresh controller has sent every pacing command up to ``instant``."""
+        return all(max(self.commands[topic], default=-1) >= instant for topic in PACING)
 
     def wait_connected(self, check) -> None:
         def connected() -> bool:
@@ -249,113 +362,181 @@ class RerunDriver(SpunNode):
                                  f'{GRAPH_TIMEOUT_S:.0f} s')
             self.measurements.publish(measurement.data)
 
-    def feed(self, recorded: list[tuple[str, BagMessage, int | None]], check) -> int:
-        """Publish the goal and the measurements (with their samples); return the last one's."""
-        last, latest_sent = None, None
-        for kind, message, sample in recorded:
-            if kind == 'goal':                      # decided on an estimate, as recorded
-                self._wait_repeating(lambda: self.estimates > 0, latest_sent, check,
-                                     'estimate')
-                self.goal.publish(message.data)
-                continue
+    def _publish(self, message: BagMessage, sample: int) -> None:
+        self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
+        self.measurements.publish(message.data)
+
+    def feed_lockstep(self, measurements, moves: list[AcceptedMove], check) -> int:
+        """Feed a lockstep recording; return the last measurement's sample.
+
+        Each move's goal goes out before the measurement whose estimate prepares its first
+        instant: the controller keeps it until the estimate of an instant not yet answered,
+        at which the plant waits until its command comes.
+        """
+        last, latest_sent, moves = None, None, list(moves)
+        for message, sample in measurements:
             if sample == last:                      # the recorded graph was waiting: a repeat
                 continue
+            if moves and sample + self.delay_samples >= moves[0].start_sample - self.lead:
+                self.send_goal(moves.pop(0))        # it waits for its instant's estimate
             needed = self.needed_command(sample)
             if needed is not None:
-                self._wait_repeating(lambda: max(self.accels, default=-1) >= needed
-                                     and max(self.forces, default=-1) >= needed, latest_sent,
-                                     check, f'command for sample {needed}')
-            self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
-            self.measurements.publish(message.data)
+                self._wait_repeating(lambda: self.answered(needed), latest_sent, check,
+                                     f'command for sample {needed}')
+            self._publish(message, sample)
             last, latest_sent = sample, message
         return last
 
+    def feed_realtime(self, measurements, recorded: Recorded, instants: list[int],
+                      check) -> int:
+        """Feed a realtime recording in its recorded order; return the last sample fed.
 
-def recorded_move_end(bag: Bag, config: CraneConfig) -> float:
-    """Return the sample the recorded move's hold window ends at (inf if the bag lacks it).
+        Each move's goal goes out once the estimate it was decided on is in; each recorded
+        command instant is waited for once an estimate at or after it less the lead is in.
+        """
+        pending = sorted(instants)
+        goals = {recorded.decided_on[move.start_sample]: move for move in recorded.moves}
+        last = None
+        for message, sample in measurements:
+            if sample == last:
+                continue
+            arrival = sample + self.delay_samples
+            self._publish(message, sample)
+            self._wait_repeating(lambda: arrival in self.estimates, message, check,
+                                 f'estimate for sample {arrival}')
+            last = sample
+            move = goals.get(arrival)
+            if move is not None:
+                self.send_goal(move)
+                self._wait_repeating(lambda: self.answered(move.start_sample), message, check,
+                                     f'first command of the move at sample {move.start_sample}')
+            while pending and (arrival >= pending[0] - self.lead
+                               or move is not None and pending[0] <= move.start_sample):
+                instant = pending[0]
+                self._wait_repeating(lambda: self.answered(instant), message, check,
+                                     f'command for sample {instant}')
+                pending = [later for later in pending if not self.answered(later)]
+        return last
+
+
+def recorded_move_end(moves: list[AcceptedMove], config: CraneConfig) -> float:
+    """Return the sample the last recorded move's hold window ends at.
 
     A command from there on acts after the move: the recorded graph went on holding, and at
     the stop signal its controller braked (at that very sample, on a busy machine), which a
     re-run cannot reproduce.
     """
-    topic = next((t.name for t in bag.topics if t.name.endswith('/goal/status')), None)
-    moves = [] if topic is None else [
-        move for move in (accepted_move(deserialize_message(m.data, DiagnosticStatus))
-                          for m in bag.messages([topic])) if move is not None]
-    if not moves:
-        return math.inf
     return moves[-1].start_sample + round((moves[-1].duration + config.metrics.hold_window)
                                           / config.timing.t_0)
+
+
+def realtime_feed(recorded: Recorded) -> tuple[list[tuple[BagMessage, int]], int | None]:
+    """Return the measurements a realtime recording's estimator took, and where the bag lost one.
+
+    A realtime estimator takes its measurements best effort: one with no recorded estimate
+    never reached it, and is left out, as it was. From a recorded estimate without its
+    measurement on, the bag cannot say what the estimator took: the re-run stops there.
+    """
+    fed = [(message, sample) for message, sample in recorded.measurements
+           if sample in recorded.estimated]
+    measured = {sample for _, sample in recorded.measurements}
+    first = fed[0][1] if fed else 0
+    lost = sorted(sample for sample in recorded.estimated
+                  if sample >= first and sample not in measured)
+    lost_from = lost[0] if lost else None
+    return [(m, s) for m, s in fed if lost_from is None or s < lost_from], lost_from
 
 
 def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
           domain_id: int | None = None) -> RerunResult:
     """Re-run the recorded move through a fresh estimator and controller; compare commands.
 
-    The nodes run on ``domain_id``, or the environment's ROS_DOMAIN_ID, or a free domain
-    (``claim_domain``), held until they stopped.
+    The fresh nodes run in the recorded mode on the bag's time: /clock is each measurement's
+    stamp as it is fed. The nodes run on ``domain_id``, or the environment's ROS_DOMAIN_ID,
+    or a free domain (``claim_domain``), held until they stopped.
     """
-    if bag.custom_data.get('crane.mode', 'lockstep') != 'lockstep':
-        raise GraphError('a re-run reproduces lockstep recordings; this bag was recorded in '
-                         f'{bag.custom_data.get("crane.mode")} mode')
-    config_path, config = recorded_config(bag, overrides, out)
+    mode = bag.custom_data.get('crane.mode', 'lockstep')
+    if mode not in ('lockstep', 'realtime'):
+        raise GraphError(f'{bag.path} was recorded in mode {mode!r}: a re-run knows lockstep '
+                         'and realtime')
+    _, recorded_config_only = recorded_config(bag, [], out)
+    clock = SampleClock(recorded_config_only.timing.t_0)
+    recorded = read_recording(bag, clock)
+    # the alpha of the recorded move (the node's parameter may have changed it), unless --set
+    config_path, config = recorded_config(
+        bag, [f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides], out)
     domain = claim_domain(domain_id)
     options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
                          controller=controller or bag.custom_data.get('crane.controller_type',
                                                                       'mpc'),
-                         mode='lockstep', out=out, domain_id=domain.domain_id)
-    names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
-             for suffix in ('/measurements', '/goal', '/cmd/accel', '/cmd/force')}
-    move_end = recorded_move_end(bag, config)
-    if None in names.values():
-        missing = [suffix for suffix, name in names.items() if name is None]
-        raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
-    recorded_accels, recorded_forces, feed = {}, {}, []
-    clock = SampleClock(config.timing.t_0)
-    for message in bag.messages(list(names.values())):
-        if message.topic == names['/cmd/accel']:
-            command = deserialize_message(message.data, AccelStamped)
-            recorded_accels[clock.sample(command.header.stamp)] = command.accel.linear.x
-        elif message.topic == names['/cmd/force']:
-            command = deserialize_message(message.data, WrenchStamped)
-            recorded_forces[clock.sample(command.header.stamp)] = command.wrench.force.x
-        elif message.topic == names['/goal']:
-            feed.append(('goal', message, None))
-        else:
-            feed.append(('measurement', message, clock.sample_at(stamp_ns(message.data))))
-    # the fresh estimator cannot go past a measurement the bag lost: feed up to it
-    lost_from = first_lost_sample([sample for kind, _, sample in feed if kind == 'measurement'],
-                                  round(config.sensing.period / config.timing.t_0))
+                         mode=mode, out=out, domain_id=domain.domain_id)
+    move_end = recorded_move_end(recorded.moves, config)
+    if mode == 'lockstep':
+        feed = recorded.measurements
+        # the fresh estimator cannot go past a measurement the bag lost: feed up to it
+        lost_from = first_lost_sample([sample for _, sample in feed],
+                                      round(config.sensing.period / config.timing.t_0))
+    else:
+        feed, lost_from = realtime_feed(recorded)
     if lost_from is not None:
-        feed = [entry for entry in feed if entry[0] == 'goal' or entry[2] < lost_from]
+        feed = [(message, sample) for message, sample in feed if sample < lost_from]
+    params = [params_file(options, config)]
+    if mode == 'realtime':                  # the re-run's pace is not a crane's
+        params.append(_write_params(out / 'rerun_params.yaml', {
+            'crane_controller': {'estimate_timeout': RERUN_ESTIMATE_TIMEOUT_S}}))
     os.environ.update(ros_environment(domain.domain_id))
-    processes = Processes(options, [params_file(options, config)],
-                          ros_environment(domain.domain_id), RERUN_NODES)
-    driver = RerunDriver(config, make_controller(options.controller, config).period)
+    processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES)
+    driver = RerunDriver(config, make_controller(options.controller, config).period,
+                         list(recorded.commands))
     check = processes.check_alive
+    instants = set(recorded.commands['cmd/accel'])
     try:
         driver.wait_connected(check)
-        last_fed = driver.feed(feed, check)
+        if mode == 'lockstep':
+            last_fed = driver.feed_lockstep(feed, recorded.moves, check)
+        else:
+            last_fed = driver.feed_realtime(feed, recorded, [
+                s for s in instants if s < move_end], check)
         # a command whose estimate needs measurements after the bag's last one (the sensor
-        # stopped first) cannot be re-run: those are left out, and said so
-        reproducible = {s for s in recorded_accels if s in recorded_forces
-                        and s - driver.delay_samples <= last_fed and s < move_end}
+        # stopped first) cannot be re-run: left out, and said so (in realtime the estimate a
+        # command comes from is the lead before its instant)
+        ahead = driver.lead if mode == 'realtime' else 0
+        reproducible = {s for s in instants
+                        if all(s in recorded.commands[topic] for topic in PACING)
+                        and s - ahead - driver.delay_samples <= last_fed and s < move_end}
         last = max(reproducible, default=-1)
-        driver.wait_until(lambda: max(driver.accels, default=-1) >= last
-                          and max(driver.forces, default=-1) >= last, GRAPH_TIMEOUT_S, check)
+        driver.wait_until(lambda: driver.answered(last), GRAPH_TIMEOUT_S, check)
     finally:
         driver.close()
         processes.stop()
         domain.release()
-    compared = sorted(s for s in reproducible if s in driver.accels and s in driver.forces)
+    pairs = [CommandPair(topic, sample, values[sample], driver.commands[topic][sample])
+             for topic, values in recorded.commands.items() for sample in sorted(reproducible)
+             if sample in values and sample in driver.commands[topic]]
+    answered = {pair.sample for pair in pairs}
     return RerunResult(
-        domain_id=domain.domain_id,
-        compared=len(compared),
-        missing=sorted(reproducible - set(compared)),
-        beyond_the_bag=len({s for s in recorded_accels if s < move_end} - reproducible),
-        after_the_move=sum(s >= move_end for s in recorded_accels),
+        domain_id=domain.domain_id, mode=mode, t_0=config.timing.t_0, pairs=pairs,
+        missing=sorted(reproducible - answered),
+        beyond_the_bag=len({s for s in instants if s < move_end} - reproducible),
+        after_the_move=sum(s >= move_end for s in instants),
         lost_from=lost_from,
-        max_accel_difference=max((abs(driver.accels[s] - recorded_accels[s])
-                                  for s in compared), default=math.inf),
-        max_force_difference=max((abs(driver.forces[s] - recorded_forces[s])
-                                  for s in compared), default=math.inf))
+        first_estimate_difference=first_estimate_difference(recorded.estimated,
+                                                            driver.estimates))
+
+
+def first_estimate_difference(recorded: dict[int, tuple], fresh: dict[int, tuple]) -> float:
+    """Return the largest difference of the first estimate both hold (nan if none).
+
+    Not 0: the recorded estimator had measurements the bag lacks (it took some before the
+    recorder subscribed), so the fresh filter starts elsewhere and its commands differ.
+    """
+    common = sorted(set(recorded) & set(fresh))
+    if not common:
+        return math.nan
+    return max(abs(a - b) for a, b in zip(recorded[common[0]], fresh[common[0]]))
+
+
+def _write_params(path: Path, nodes: dict) -> Path:
+    path.write_text(yaml.safe_dump({node_key(name): {'ros__parameters': values}
+                                    for name, values in nodes.items()}, sort_keys=False))
+    return path
