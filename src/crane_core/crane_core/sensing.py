@@ -71,7 +71,8 @@ class StateEstimator:
     predicts, without changing the filter, to a later sample (compensating the delay).
     """
 
-    def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0)):
+    def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0),
+                 start_sample: int = 0, start_covariance=None):
         self._t_0 = config.timing.t_0
         sensing = config.sensing
         self._accel_noise = config.estimator.accel_noise
@@ -79,8 +80,10 @@ class StateEstimator:
                                            sensing.swing_noise**2])
         self._observe = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         self._x = np.array(start_state, dtype=float)
-        self._covariance = np.eye(4) * config.estimator.initial_std**2
-        self._sample = 0
+        self._covariance = (np.eye(4) * config.estimator.initial_std**2
+                            if start_covariance is None
+                            else np.array(start_covariance, dtype=float))
+        self._sample = start_sample
         self._commands = CommandedAccelerations(self._t_0, config.plant)
         self.dropped = 0
 
@@ -124,3 +127,46 @@ class StateEstimator:
     def estimate(self, at: int) -> np.ndarray:
         """Return [p, v, theta, omega] predicted to plant sample ``at`` (>= the last measured)."""
         return self._commands.predict(self._x, self._sample, max(at, self._sample))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """The covariance of the filter's state at its last measurement (a copy)."""
+        return self._covariance.copy()
+
+
+def steady_covariance(config: CraneConfig, max_measurements: int = 1_000_000) -> np.ndarray:
+    """Return the covariance the filter converges to, measuring every ``sensing.period``.
+
+    The fixed point of the filter's own predict/update (the discrete Riccati equation's
+    solution, after the update): a long-running estimator's covariance, whatever it started
+    from, so a filter started elsewhere from a recorded state takes its measurements alike.
+    Iterated until a step changes it no more than rounding does.
+    """
+    covariance = None
+    for following in _covariances(config, max_measurements):
+        if covariance is not None and (np.max(np.abs(following - covariance))
+                                       <= 1e-14 * np.max(np.abs(following))):
+            return following
+        covariance = following
+    raise ValueError(f'the estimator covariance did not converge in {max_measurements} '
+                     'measurements (estimator.accel_noise, sensing.period)')
+
+
+def _covariances(config: CraneConfig, measurements: int):
+    """Yield the covariance of a fresh filter after each measurement, every sensing.period."""
+    estimator = StateEstimator(config)
+    step = round(config.sensing.period / config.timing.t_0)
+    for n in range(measurements):
+        estimator.measure(Measurement(n * step, 0.0, 0.0))    # the values do not matter
+        yield estimator.covariance
+
+
+def measured_state(config: CraneConfig, estimate, delay_samples: int) -> np.ndarray:
+    """Return the filter's state at a measurement's sample from its estimate at the arrival.
+
+    An estimate is the filter's state predicted ``delay_samples`` on, by (14); this inverts
+    that prediction with the crane at rest in between (no acceleration commanded), as it is
+    before a move. Exact for no delay, to rounding otherwise.
+    """
+    g, _ = CommandedAccelerations(config.timing.t_0, config.plant).model(delay_samples)
+    return np.linalg.solve(g, np.asarray(estimate, dtype=float))

@@ -6,7 +6,8 @@ import pytest
 from crane_core.controller import CosineProfile
 from crane_core.metrics import compute_metrics
 from crane_core.registry import make_controller
-from crane_core.sensing import Measurement, SensorModel, StateEstimator
+from crane_core.sensing import (measured_state, Measurement, SensorModel, StateEstimator,
+                                steady_covariance)
 from crane_core.simulation import simulate
 
 
@@ -97,3 +98,28 @@ def test_noisy_sensing_keeps_the_mpc_on_target(load):
     assert noisy_run['terminal_met']
     assert noisy_run['objective'] != ideal['objective']
     assert noisy_run['objective'] == pytest.approx(ideal['objective'], rel=0.02)
+
+
+def test_the_steady_covariance_is_a_fixed_point_a_long_running_filter_reaches(load):
+    config = noisy(load)
+    steady = steady_covariance(config)
+    step = round(config.sensing.period / config.timing.t_0)
+    started = StateEstimator(config, (0.1, 0.0, 0.0, 0.0), 1000, steady)
+    started.measure(Measurement(1000 + step, 0.1, 0.0))          # one predict and update
+    scale = np.max(np.abs(steady))
+    assert np.max(np.abs(started.covariance - steady)) < 1e-12 * scale
+    fresh = StateEstimator(config)                                # from initial_std
+    assert np.max(np.abs(fresh.covariance - steady)) > scale
+    for n in range(200 * 30):                                     # 30 s of measurements
+        fresh.measure(Measurement(n * step, 0.0, 0.0))
+    assert np.max(np.abs(fresh.covariance - steady)) < 1e-8 * scale
+
+
+def test_the_state_at_a_measurement_is_recovered_from_its_delayed_estimate(load):
+    config = noisy(load, 'sensing.delay=0.02')
+    estimator = StateEstimator(config, (0.1, 0.02, 0.01, -0.03), 400)
+    delay = round(config.sensing.delay / config.timing.t_0)
+    at_arrival = estimator.estimate(400 + delay)
+    assert np.max(np.abs(at_arrival - (0.1, 0.02, 0.01, -0.03))) > 1e-4      # it moved on
+    np.testing.assert_allclose(measured_state(config, at_arrival, delay),
+                               (0.1, 0.02, 0.01, -0.03), rtol=0, atol=1e-15)

@@ -12,6 +12,10 @@ With ``wait_for_commands`` (lockstep runs) a measurement is held until the comma
 interval it closes has arrived, so that the filter always predicts with the right input, and
 the measurements are subscribed reliably, so that a run on a busy machine is the same run;
 otherwise with sensor-data QoS (best effort, REP 2003), as a real crane's would be.
+
+``initial_state``, ``initial_sample`` and ``initial_covariance`` start the filter where
+another one was (the re-run of a recording takes over the recorded filter's state); by
+default it starts at rest at p = 0 at sample 0 with the configuration's initial_std.
 """
 
 from collections import deque
@@ -20,7 +24,8 @@ from geometry_msgs.msg import AccelStamped
 from sensor_msgs.msg import JointState
 
 from crane_core.command_limits import acceleration_in_limits
-from crane_core.sensing import Measurement, StateEstimator
+from crane_core.config import ConfigError
+from crane_core.sensing import Measurement, StateEstimator, steady_covariance
 from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 measured_positions, MEASUREMENT_QOS, RELIABLE_QOS,
                                 SampleClock)
@@ -41,7 +46,7 @@ class EstimatorNode(CraneNode):
         self.wait_for_commands = declare(self, 'wait_for_commands', True)
         self.delay_samples = round(delay / t_0)
         self.samples_per_command = round(command_period / t_0)
-        self.filter = StateEstimator(self.config)
+        self.filter = self._start_filter()
         self.parameters = MeasuredParameters(self.config)
         self.latest_command = -1
         self.last_sample = -1
@@ -53,6 +58,16 @@ class EstimatorNode(CraneNode):
             JointState, 'measurements', self._on_measurement,
             EVERY_MEASUREMENT_QOS if self.wait_for_commands else MEASUREMENT_QOS)
         self.create_subscription(AccelStamped, 'cmd/accel', self._on_command, RELIABLE_QOS)
+
+    def _start_filter(self) -> StateEstimator:
+        state = declare(self, 'initial_state', [0.0, 0.0, 0.0, 0.0])
+        sample = declare(self, 'initial_sample', 0)
+        covariance = declare(self, 'initial_covariance', 'initial_std')
+        if len(state) != 4:
+            raise ConfigError('--ros-args', 'initial_state',
+                              f'must hold 4 numbers (p, v, theta, omega), got {state!r}')
+        return StateEstimator(self.config, state, sample, steady_covariance(self.config)
+                              if covariance == 'steady' else None)
 
     def _on_command(self, message: AccelStamped) -> None:
         accel = message.accel.linear.x

@@ -26,12 +26,13 @@ from crane_core.registry import CONTROLLER_NAMES
 MODES = ('lockstep', 'realtime')
 LAYOUT = 'NODE: {ros__parameters: {NAME: VALUE}}'
 KIND_NAMES = {float: 'a floating-point number (with a point: 1.0, not 1)', int: 'a whole number',
-              bool: 'true or false', str: 'a string', list: 'a list of strings'}
+              bool: 'true or false', str: 'a string'}
+LIST_NAMES = {str: 'a list of strings', float: 'a list of floating-point numbers (1.0, not 1)'}
 
 
 @dataclass(frozen=True)
 class Spec:
-    """One parameter: its description, type (``list``: of strings), range or choices."""
+    """One parameter: its description, type (``list``: of ``items``), range or choices."""
 
     description: str
     kind: type
@@ -39,11 +40,13 @@ class Spec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    items: type = str              # a list's: str or float
 
     def problem(self, value: Any) -> str | None:
         """Say why a node would reject ``value`` (rclpy for its type and range), or None."""
         if not self.takes(value):
-            return f'must be {KIND_NAMES[self.kind]}, got {value!r}'
+            kind = LIST_NAMES[self.items] if self.kind is list else KIND_NAMES[self.kind]
+            return f'must be {kind}, got {value!r}'
         if self.low is not None and not self.low <= value <= self.high:
             return f'must be in [{self.low}, {self.high}], got {value!r}'
         if self.choices and value not in self.choices:
@@ -53,7 +56,8 @@ class Spec:
     def takes(self, value: Any) -> bool:
         """Say whether ``value`` has the parameter's type, as rclpy sees it (1 is no double)."""
         if self.kind is list:
-            return isinstance(value, list) and all(isinstance(x, str) for x in value)
+            return isinstance(value, list) and all(
+                isinstance(x, self.items) and not isinstance(x, bool) for x in value)
         return isinstance(value, self.kind) and isinstance(value, bool) == (self.kind is bool)
 
 
@@ -91,6 +95,15 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
                                read_only=True),
         'wait_for_commands': Spec("hold a measurement until its interval's command has "
                                   'arrived', bool, read_only=True),
+        # a filter that ran before this node did (a re-run of a recording, replay.py)
+        'initial_state': Spec("the filter's state [p, v, theta, omega] at initial_sample",
+                              list, read_only=True, items=float),
+        'initial_sample': Spec('the plant sample the filter starts at; measurements before '
+                               'it are dropped', int, 0, 2**62, read_only=True),
+        'initial_covariance': Spec("the filter's covariance at the start: initial_std (of "
+                                   'the configuration, a filter just started) or steady (the '
+                                   "one a long-running filter's has converged to)", str,
+                                   choices=('initial_std', 'steady'), read_only=True),
     },
     'crane_controller': {
         'controller_type': Spec(f'the controller: one of {", ".join(CONTROLLER_NAMES)}', str,

@@ -113,7 +113,8 @@ def declare(node: Node, name: str, default):
     spec = NODE_PARAMETERS[node.NAME].get(name) or SHARED[name]
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     if spec.kind is list:
-        descriptor.type = ParameterType.PARAMETER_STRING_ARRAY
+        descriptor.type = (ParameterType.PARAMETER_STRING_ARRAY if spec.items is str
+                           else ParameterType.PARAMETER_DOUBLE_ARRAY)
     if spec.low is not None and spec.kind is float:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=spec.low, to_value=spec.high, step=0.0)]
@@ -121,6 +122,8 @@ def declare(node: Node, name: str, default):
         descriptor.integer_range = [IntegerRange(from_value=spec.low, to_value=spec.high,
                                                  step=1)]
     value = node.declare_parameter(name, default, descriptor).value
+    if spec.kind is list:
+        value = list(value)                   # rclpy gives a double array as array.array
     reason = spec.problem(value)
     if reason:
         raise ConfigError('--ros-args', name, reason)
