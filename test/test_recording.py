@@ -19,9 +19,10 @@ from crane_bag.metadata import load_metadata
 from crane_bag.qos import profile
 from crane_bag.reader import Bag
 from crane_bag.writer import BagWriter
+from crane_bringup import cli
 from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import ros_environment
-from crane_bringup.replay import Player, PlayOptions, rerun
+from crane_bringup.replay import Player, PlayOptions, rerun, TOLERANCES
 from crane_bringup.report import report
 from crane_core.metrics import METRIC_KEYS
 from crane_ros.messages import RELIABLE_QOS, SampleClock
@@ -93,6 +94,45 @@ def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_mov
     assert same.compared > 0 and same.within(1e-9)
 
 
+def test_a_realtime_bag_reruns_from_its_first_estimate_and_an_altered_command_is_reported(
+        graph, short_move, tmp_path, capsys):
+    # the recorded estimator as a long-running one's: its covariance converged (steady)
+    nodes_yaml = with_recorder_parameters(tmp_path, 'crane_estimator',
+                                          initial_covariance='steady')
+    bag = tmp_path / 'bag'
+    config, running = graph(*short_move, mode='realtime', scenario='impulse', bag=bag,
+                            out=tmp_path / 'run', nodes_yaml=nodes_yaml)
+    with running:
+        running.wait_connected()
+        running.run_move()
+    assert running.recording_problem() is None
+    same = rerun(Bag(bag), None, [], tmp_path / 'rerun')
+    assert same.mode == 'realtime' and not same.missing and same.compared >= 30
+    # started from the recorded state: the first estimate within 1e-4 (7.5e-4 from rest)
+    assert same.first_estimate_difference < 1e-4
+    # (every command within TOLERANCES['realtime'] is not yet so: README, the replay row)
+    # a copy with one command changed by 0.1 m/s^2, one the re-run had matched: that
+    # instant is reported beyond the tolerance, exit 1
+    clock = SampleClock(config.timing.t_0)
+    matched = [p for p in same.pairs if p.topic == 'cmd/accel' and p.difference < 1e-3]
+    assert matched
+    chosen = matched[len(matched) // 2]
+
+    def altered(message):
+        if not message.topic.endswith('cmd/accel'):
+            return message.data
+        command = deserialize_message(message.data, AccelStamped)
+        if clock.sample(command.header.stamp) == chosen.sample:
+            command.accel.linear.x += 0.1
+        return serialize_message(command)
+    copy = edited_copy(Bag(bag), tmp_path / 'altered', altered)
+    assert cli.main(['replay', str(copy), '--rerun', '--out', str(tmp_path / 'rerun2')]) == 1
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()]
+    row = next(r for r in rows if r[:2] == ['cmd/accel', f'{chosen.sample * clock.t_0:.4f}'])
+    assert float(row[2]) == pytest.approx(chosen.recorded + 0.1, abs=1e-5) and row[-1] == '*'
+    assert float(row[4]) > TOLERANCES['realtime']
+
+
 def recorded_topics(bag: Path) -> set[str]:
     """Return the names of the topics that a bag's metadata.yaml lists."""
     return {t['topic_metadata']['name'] for t in load_metadata(bag)['topics_with_message_count']}
@@ -100,24 +140,29 @@ def recorded_topics(bag: Path) -> set[str]:
 
 def lossy_copy(original: Bag, directory, topic: str):
     """Copy a bag without the middle message of ``topic``; return the copy and its data."""
-    messages = list(original.messages([t.name for t in original.topics]))
-    of_topic = [m for m in messages if m.topic == topic]
+    of_topic = [m for m in original.messages([topic])]
     lost = of_topic[len(of_topic) // 2]
+    return edited_copy(original, directory, lambda message: None if (
+        message.topic == topic and message.data == lost.data) else message.data), lost.data
+
+
+def edited_copy(original: Bag, directory, edit) -> Path:
+    """Copy a bag, each message's data as ``edit(message)`` gives it (None: left out)."""
     writer = BagWriter(directory, custom_data=original.custom_data)
     for info in original.topics:
         writer.add_topic(info.name, info.type, info.qos_profiles)
-    for message in messages:
-        if not (message.topic == topic and message.data == lost.data):
-            writer.write(message.topic, message.log_time_ns, message.data,
-                         message.publish_time_ns)
+    for message in original.messages([t.name for t in original.topics]):
+        data = edit(message)
+        if data is not None:
+            writer.write(message.topic, message.log_time_ns, data, message.publish_time_ns)
     writer.close()
-    return directory, lost.data
+    return directory
 
 
-def with_recorder_parameters(tmp_path: Path, **values) -> Path:
-    """Write a nodes.yaml with these recorder parameters changed; return its path."""
+def with_recorder_parameters(tmp_path: Path, node: str = 'crane_recorder', **values) -> Path:
+    """Write a nodes.yaml with these parameters of ``node`` changed; return its path."""
     nodes = yaml.safe_load((CONFIG / 'nodes.yaml').read_text())
-    nodes['/**/crane_recorder']['ros__parameters'].update(values)
+    nodes.setdefault(f'/**/{node}', {'ros__parameters': {}})['ros__parameters'].update(values)
     nodes_yaml = tmp_path / 'nodes.yaml'
     nodes_yaml.write_text(yaml.safe_dump(nodes))
     return nodes_yaml

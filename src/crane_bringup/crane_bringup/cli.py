@@ -322,7 +322,9 @@ def run_replay(args: argparse.Namespace) -> int:
             return 1
         print(f'{bag.path} ({result.mode}) re-run through a fresh estimator and controller '
               f'(ROS_DOMAIN_ID={result.domain_id}; logs in {Path(args.out) / "logs"}):')
-        outside = result.outside(args.tolerance)
+        tolerance = (replay.TOLERANCES[result.mode] if args.tolerance is None
+                     else args.tolerance)
+        outside = result.outside(tolerance)
         print(f'  {"topic":<13}{"instant_s":>10}{"recorded":>14}{"re-run":>14}{"difference":>12}')
         for pair in result.pairs:
             mark = '  *' if pair in outside else ''
@@ -336,7 +338,7 @@ def run_replay(args: argparse.Namespace) -> int:
                       f'{largest.sample * result.t_0:.4f} s')
         print(f'  outside the tolerance      {len(outside)} (* above)')
         print(f'  first estimate difference  {result.first_estimate_difference:.3g} (fresh '
-              'against recorded; not 0: the recorder missed measurements the estimator took)')
+              'against recorded)')
         if result.lost_from is not None:
             print(f'  the bag lost measurements  from sample {result.lost_from} (a best-effort '
                   'sensor, or a recorder too far behind): the re-run stops there')
@@ -349,8 +351,9 @@ def run_replay(args: argparse.Namespace) -> int:
         if result.missing:
             print(f'  not answered               {len(result.missing)} (first sample '
                   f'{result.missing[0]})')
-        within = result.within(args.tolerance)
-        print(f'  within {args.tolerance:g}: {"yes" if within else "NO"}')
+        within = result.within(tolerance)
+        print(f'  within {tolerance:g}: {"yes" if within else "NO"} (m/s^2; the force '
+              'x (M + m), the speed x t_c)')
         return 0 if within else 1
     options = replay.PlayOptions(
         rate=args.rate, loop=args.loop, start_offset_s=args.start_offset, topics=args.topics,
@@ -634,8 +637,10 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument('--controller', choices=CONTROLLER_NAMES,
                       help='--rerun with this controller (default: the recorded one)')
     add_set_option(play)
-    play.add_argument('--tolerance', type=float, default=1e-9,
-                      help='--rerun: largest command difference that passes (default 1e-9)')
+    play.add_argument('--tolerance', type=float, default=None,
+                      help='--rerun: largest acceleration difference that passes [m/s^2] '
+                      '(the force x (M + m), the speed x t_c; default 1e-9 for a lockstep '
+                      'bag, 0.05 for a realtime one)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
     play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
     report = commands.add_parser('report', help='metrics table and figures of bags, overlaid')

@@ -18,6 +18,7 @@ import time as wall
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
+import numpy as np
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,6 +33,7 @@ from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, pa
                                        Processes, ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
+from crane_core.sensing import measured_state
 from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
                                 goal_message, LATCHED_QOS, read_joint_state, RELIABLE_QOS,
                                 SampleClock, stamp_ns)
@@ -162,6 +164,13 @@ COMMAND_TOPICS = {
     'cmd/velocity': (TwistStamped, lambda message: message.twist.linear.x, 'm/s'),
 }
 PACING = ('cmd/accel', 'cmd/force')    # every controller sends these: the feed waits on them
+# the largest cmd/accel difference that passes [m/s^2], by the recorded mode. Lockstep: the
+# same inputs give the same command. Realtime: the fresh filter starts from the first
+# recorded estimate with the steady covariance, but the recorded filter's covariance there
+# depends on what it took before the bag began (the measurements best effort lost, its
+# age): 1e-7 to 1e-5 in the estimate, which the shrinking-horizon MPC amplifies near T.
+# Largest measured over three bags of converged estimators (README): 0.0194 m/s^2, 0.211 N
+TOLERANCES = {'lockstep': 1e-9, 'realtime': 0.05}
 
 
 @dataclass
@@ -175,6 +184,9 @@ class RerunResult:
     lost_from: int | None          # the first measurement sample the recording lost, if any
     after_the_move: int            # recorded commands after the move's hold: not compared
     first_estimate_difference: float   # fresh vs recorded, largest component, first one fed
+    # per topic: its tolerance per unit of the acceleration's (M + m for the force, t_c for
+    # the speed: an acceleration difference held over a period)
+    scales: dict[str, float]
 
     @property
     def compared(self) -> int:
@@ -196,7 +208,9 @@ class RerunResult:
         return math.inf if pair is None else pair.difference
 
     def outside(self, tolerance: float) -> list[CommandPair]:
-        return [pair for pair in self.pairs if not pair.difference <= tolerance]
+        """Return the pairs beyond ``tolerance`` [m/s^2], scaled to each topic's unit."""
+        return [pair for pair in self.pairs
+                if not pair.difference <= tolerance * self.scales[pair.topic]]
 
     def within(self, tolerance: float) -> bool:
         return not self.missing and self.compared > 0 and not self.outside(tolerance)
@@ -387,6 +401,16 @@ class RerunDriver(SpunNode):
             last, latest_sent = sample, message
         return last
 
+    def decided_on(self, recorded: Recorded, move: AcceptedMove) -> int:
+        """Return the recorded estimate a realtime move was decided on.
+
+        The latest one recorded before its acceptance and at least the lead before its start
+        (the controller's rule: the recorder may have had a later estimate than the
+        controller when it decided).
+        """
+        latest = min(recorded.decided_on[move.start_sample], move.start_sample - self.lead)
+        return max(sample for sample in recorded.estimated if sample <= latest)
+
     def feed_realtime(self, measurements, recorded: Recorded, instants: list[int],
                       check) -> int:
         """Feed a realtime recording in its recorded order; return the last sample fed.
@@ -395,7 +419,7 @@ class RerunDriver(SpunNode):
         command instant is waited for once an estimate at or after it less the lead is in.
         """
         pending = sorted(instants)
-        goals = {recorded.decided_on[move.start_sample]: move for move in recorded.moves}
+        goals = {self.decided_on(recorded, move): move for move in recorded.moves}
         last = None
         for message, sample in measurements:
             if sample == last:
@@ -430,20 +454,36 @@ def recorded_move_end(moves: list[AcceptedMove], config: CraneConfig) -> float:
                                           / config.timing.t_0)
 
 
-def realtime_feed(recorded: Recorded) -> tuple[list[tuple[BagMessage, int]], int | None]:
-    """Return the measurements a realtime recording's estimator took, and where the bag lost one.
+def realtime_start(recorded: Recorded, config: CraneConfig) -> tuple[int, np.ndarray]:
+    """Return the sample and state [p, v, theta, omega] of the recorded filter at its start.
+
+    That is the measurement of the bag's first estimate. The fresh filter starts there, from
+    that state, with the steady covariance: a realtime estimator has run before the recorder
+    subscribed (on a crane, for hours), and its first measurements are not in the bag.
+    """
+    if not recorded.estimated:
+        raise GraphError('the bag holds no estimate: a realtime re-run starts from the first')
+    delay_samples = round(config.sensing.delay / config.timing.t_0)
+    arrival = min(recorded.estimated)
+    p, theta, v, omega = recorded.estimated[arrival]
+    return arrival - delay_samples, measured_state(config, (p, v, theta, omega), delay_samples)
+
+
+def realtime_feed(recorded: Recorded, start: int,
+                  delay_samples: int) -> tuple[list[tuple[BagMessage, int]], int | None]:
+    """Return the measurements a realtime estimator took after ``start``; where the bag lost one.
 
     A realtime estimator takes its measurements best effort: one with no recorded estimate
-    never reached it, and is left out, as it was. From a recorded estimate without its
-    measurement on, the bag cannot say what the estimator took: the re-run stops there.
+    (at its arrival) never reached it, and is left out, as it was. From a recorded estimate
+    without its measurement on, the bag cannot say what the estimator took: the re-run stops
+    there.
     """
     fed = [(message, sample) for message, sample in recorded.measurements
-           if sample in recorded.estimated]
-    measured = {sample for _, sample in recorded.measurements}
-    first = fed[0][1] if fed else 0
-    lost = sorted(sample for sample in recorded.estimated
-                  if sample >= first and sample not in measured)
-    lost_from = lost[0] if lost else None
+           if sample > start and sample + delay_samples in recorded.estimated]
+    measured = {sample + delay_samples for _, sample in recorded.measurements}
+    lost = sorted(arrival for arrival in recorded.estimated
+                  if arrival > start + delay_samples and arrival not in measured)
+    lost_from = lost[0] - delay_samples if lost else None
     return [(m, s) for m, s in fed if lost_from is None or s < lost_from], lost_from
 
 
@@ -477,13 +517,17 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         lost_from = first_lost_sample([sample for _, sample in feed],
                                       round(config.sensing.period / config.timing.t_0))
     else:
-        feed, lost_from = realtime_feed(recorded)
+        start, state = realtime_start(recorded, config)
+        feed, lost_from = realtime_feed(recorded, start,
+                                        round(config.sensing.delay / config.timing.t_0))
     if lost_from is not None:
         feed = [(message, sample) for message, sample in feed if sample < lost_from]
     params = [params_file(options, config)]
     if mode == 'realtime':                  # the re-run's pace is not a crane's
         params.append(_write_params(out / 'rerun_params.yaml', {
-            'crane_controller': {'estimate_timeout': RERUN_ESTIMATE_TIMEOUT_S}}))
+            'crane_controller': {'estimate_timeout': RERUN_ESTIMATE_TIMEOUT_S},
+            'crane_estimator': {'initial_state': [float(x) for x in state],
+                                'initial_sample': start, 'initial_covariance': 'steady'}}))
     os.environ.update(ros_environment(domain.domain_id))
     processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES)
     driver = RerunDriver(config, make_controller(options.controller, config).period,
@@ -521,14 +565,16 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         after_the_move=sum(s >= move_end for s in instants),
         lost_from=lost_from,
         first_estimate_difference=first_estimate_difference(recorded.estimated,
-                                                            driver.estimates))
+                                                            driver.estimates),
+        scales={'cmd/accel': 1.0, 'cmd/force': config.plant.M + config.plant.m,
+                'cmd/velocity': config.timing.t_c})
 
 
 def first_estimate_difference(recorded: dict[int, tuple], fresh: dict[int, tuple]) -> float:
     """Return the largest difference of the first estimate both hold (nan if none).
 
-    Not 0: the recorded estimator had measurements the bag lacks (it took some before the
-    recorder subscribed), so the fresh filter starts elsewhere and its commands differ.
+    A realtime re-run's fresh filter starts from the recorded state with the steady
+    covariance: this says how far the recorded filter's was from steady (and lockstep, 0).
     """
     common = sorted(set(recorded) & set(fresh))
     if not common:
