@@ -108,7 +108,9 @@ class Processes:
     """The node processes of one run, and their logs in DIR/logs/."""
 
     def __init__(self, options: RunOptions, params: list[Path], environment: dict,
-                 names: tuple[str, ...] | None = None):
+                 names: tuple[str, ...] | None = None,
+                 remaps: dict[str, dict[str, str]] | None = None):
+        """Start the nodes ``names`` (default: the options'), each remapped by ``remaps[name]``."""
         self.logs = options.out / 'logs'
         self.logs.mkdir(parents=True, exist_ok=True)
         self.running: dict[str, subprocess.Popen] = {}
@@ -119,6 +121,8 @@ class Processes:
             arguments += ['-p', f'use_sim_time:={"false" if name == "plant_node" else "true"}']
             if options.namespace:
                 arguments += ['-r', f'__ns:={options.namespace}']
+            for source, target in (remaps or {}).get(name, {}).items():
+                arguments += ['-r', f'{source}:={target}']
             with (self.logs / f'{name}.log').open('w') as log:
                 # A process group of its own: Ctrl-C reaches only this process, which
                 # then stops the nodes one at a time
