@@ -152,13 +152,64 @@ def steady_covariance(config: CraneConfig, max_measurements: int = 1_000_000) ->
                      'measurements (estimator.accel_noise, sensing.period)')
 
 
-def _covariances(config: CraneConfig, measurements: int):
-    """Yield the covariance of a fresh filter after each measurement, every sensing.period."""
-    estimator = StateEstimator(config)
+def _covariances(config: CraneConfig, measurements: int, initial=None, first: int = 0):
+    """Yield the covariance of a filter after each measurement, every sensing.period.
+
+    The filter starts at sample 0 with ``initial`` (None: initial_std) and measures from
+    sample ``first`` on; the covariance depends on when it measured, not on the values.
+    """
+    estimator = StateEstimator(config, start_covariance=initial)
     step = round(config.sensing.period / config.timing.t_0)
     for n in range(measurements):
-        estimator.measure(Measurement(n * step, 0.0, 0.0))    # the values do not matter
+        estimator.measure(Measurement(first + n * step, 0.0, 0.0))   # values do not matter
         yield estimator.covariance
+
+
+def covariance_after(config: CraneConfig, initial, first: int, at: int) -> np.ndarray:
+    """Return the covariance at sample ``at`` of a filter started at sample 0 with ``initial``.
+
+    It measured every sensing.period from sample ``first`` to ``at`` (a whole number of
+    periods after it), none lost: what a recorded estimator's covariance was where its bag
+    began, if it started ``first`` before its first measurement.
+    """
+    step = round(config.sensing.period / config.timing.t_0)
+    if not 0 <= first <= at or (at - first) % step:
+        raise ValueError(f'the first measurement (sample {first}) must be a whole number of '
+                         f'sensing periods ({step} samples) at or before sample {at}')
+    *_, covariance = _covariances(config, (at - first) // step + 1, initial, first)
+    return covariance
+
+
+def identify_filter_start(config: CraneConfig, state, start: int, commands, measurements,
+                          estimates, delay_samples: int, max_age: int):
+    """Return (initial covariance, first measurement, difference) of a recorded filter.
+
+    The filter's state at ``start`` is known (its estimate there), its covariance is not: it
+    depends on the covariance it started with at sample 0 (``initial_std`` or ``steady``)
+    and its first measurement. Each candidate, the first measurement up to ``max_age``
+    measurements before ``start``, runs a filter from ``state`` through ``commands``
+    ((sample, accel)) and ``measurements``; the one whose estimates (at each arrival) come
+    closest to the recorded ``estimates`` (sample -> [p, v, theta, omega]) is returned, with
+    its largest difference (0: the recorded filter reproduced to the last bit).
+    """
+    step = round(config.sensing.period / config.timing.t_0)
+    bases = {'initial_std': None, 'steady': steady_covariance(config)}
+    best = None
+    for name, initial in bases.items():
+        for first in range(start, max(start - max_age * step, start % step) - 1, -step):
+            estimator = StateEstimator(config, state, start,
+                                       covariance_after(config, initial, first, start))
+            for sample, accel in commands:
+                estimator.command(sample, accel)
+            difference = 0.0
+            for measurement in measurements:
+                estimator.measure(measurement)
+                arrival = measurement.sample + delay_samples
+                difference = max(difference, float(np.max(np.abs(
+                    estimator.estimate(arrival) - np.asarray(estimates[arrival])))))
+            if best is None or difference < best[2]:
+                best = (name, first, difference)
+    return best
 
 
 def measured_state(config: CraneConfig, estimate, delay_samples: int) -> np.ndarray:

@@ -6,7 +6,8 @@ import pytest
 from crane_core.controller import CosineProfile
 from crane_core.metrics import compute_metrics
 from crane_core.registry import make_controller
-from crane_core.sensing import (measured_state, Measurement, SensorModel, StateEstimator,
+from crane_core.sensing import (covariance_after, identify_filter_start, measured_state,
+                                Measurement, SensorModel, StateEstimator,
                                 steady_covariance)
 from crane_core.simulation import simulate
 
@@ -123,3 +124,35 @@ def test_the_state_at_a_measurement_is_recovered_from_its_delayed_estimate(load)
     assert np.max(np.abs(at_arrival - (0.1, 0.02, 0.01, -0.03))) > 1e-4      # it moved on
     np.testing.assert_allclose(measured_state(config, at_arrival, delay),
                                (0.1, 0.02, 0.01, -0.03), rtol=0, atol=1e-15)
+
+
+def test_a_recorded_filters_start_is_identified_from_its_estimates(load):
+    # a filter started at sample 0 (initial_std) takes its first measurement at sample 300;
+    # a "bag" holds it only from sample 600 on: its state there and its estimates after
+    config = noisy(load)
+    step = round(config.sensing.period / config.timing.t_0)
+    rng = np.random.default_rng(3)
+    recorded = StateEstimator(config)
+    commands = [(600 + 200 * k, 0.1 * (-1) ** k) for k in range(3)]
+    for sample, accel in commands:
+        recorded.command(sample, accel)
+    measurements = [Measurement(n, *rng.normal(0.0, 1e-3, 2)) for n in range(300, 1000, step)]
+    estimates, state = {}, None
+    for measurement in measurements:
+        recorded.measure(measurement)
+        estimates[measurement.sample] = recorded.estimate(measurement.sample)
+        if measurement.sample == 600:
+            state = estimates[600]
+    np.testing.assert_array_equal(covariance_after(config, None, 300, 990),
+                                  recorded.covariance)
+    later = [m for m in measurements if m.sample > 600][:20]
+    assert identify_filter_start(config, state, 600, commands, later, estimates, 0,
+                                 100) == ('initial_std', 300, 0.0)
+    # a filter taken to be steady there is not the recorded one: its estimates differ
+    steady = StateEstimator(config, state, 600, steady_covariance(config))
+    for sample, accel in commands:
+        steady.command(sample, accel)
+    steady.measure(later[0])
+    assert np.max(np.abs(steady.estimate(later[0].sample) - estimates[later[0].sample])) > 1e-6
+    with pytest.raises(ValueError, match='whole number of sensing periods'):
+        covariance_after(config, None, 305, 990)

@@ -13,9 +13,10 @@ interval it closes has arrived, so that the filter always predicts with the righ
 the measurements are subscribed reliably, so that a run on a busy machine is the same run;
 otherwise with sensor-data QoS (best effort, REP 2003), as a real crane's would be.
 
-``initial_state``, ``initial_sample`` and ``initial_covariance`` start the filter where
-another one was (the re-run of a recording takes over the recorded filter's state); by
-default it starts at rest at p = 0 at sample 0 with the configuration's initial_std.
+``initial_state``, ``initial_sample``, ``initial_covariance`` and ``initial_measured_from``
+start the filter where another one was (the re-run of a recording takes over the recorded
+filter's state and covariance); by default it starts at rest at p = 0 at sample 0 with the
+configuration's initial_std.
 """
 
 from collections import deque
@@ -25,7 +26,8 @@ from sensor_msgs.msg import JointState
 
 from crane_core.command_limits import acceleration_in_limits
 from crane_core.config import ConfigError
-from crane_core.sensing import Measurement, StateEstimator, steady_covariance
+from crane_core.sensing import (covariance_after, Measurement, StateEstimator,
+                                steady_covariance)
 from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 measured_positions, MEASUREMENT_QOS, RELIABLE_QOS,
                                 SampleClock)
@@ -62,12 +64,18 @@ class EstimatorNode(CraneNode):
     def _start_filter(self) -> StateEstimator:
         state = declare(self, 'initial_state', [0.0, 0.0, 0.0, 0.0])
         sample = declare(self, 'initial_sample', 0)
-        covariance = declare(self, 'initial_covariance', 'initial_std')
+        named = declare(self, 'initial_covariance', 'initial_std')
+        measured_from = declare(self, 'initial_measured_from', -1)
         if len(state) != 4:
             raise ConfigError('--ros-args', 'initial_state',
                               f'must hold 4 numbers (p, v, theta, omega), got {state!r}')
-        return StateEstimator(self.config, state, sample, steady_covariance(self.config)
-                              if covariance == 'steady' else None)
+        covariance = steady_covariance(self.config) if named == 'steady' else None
+        if measured_from >= 0:
+            try:
+                covariance = covariance_after(self.config, covariance, measured_from, sample)
+            except ValueError as error:
+                raise ConfigError('--ros-args', 'initial_measured_from', str(error)) from None
+        return StateEstimator(self.config, state, sample, covariance)
 
     def _on_command(self, message: AccelStamped) -> None:
         accel = message.accel.linear.x

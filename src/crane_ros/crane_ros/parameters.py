@@ -104,6 +104,11 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
                                    'the configuration, a filter just started) or steady (the '
                                    "one a long-running filter's has converged to)", str,
                                    choices=('initial_std', 'steady'), read_only=True),
+        'initial_measured_from': Spec('-1: initial_covariance is the one at initial_sample; '
+                                      'else the filter started at sample 0 with it and '
+                                      'measured every sensing.period from this sample to '
+                                      'initial_sample (a recorded filter of that age)', int,
+                                      -1, 2**62, read_only=True),
     },
     'crane_controller': {
         'controller_type': Spec(f'the controller: one of {", ".join(CONTROLLER_NAMES)}', str,
