@@ -22,7 +22,7 @@ from crane_bag.writer import BagWriter
 from crane_bringup import cli
 from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import ros_environment
-from crane_bringup.replay import Player, PlayOptions, rerun, TOLERANCES
+from crane_bringup.replay import Player, PlayOptions, rerun, TOLERANCE
 from crane_bringup.report import report
 from crane_core.metrics import METRIC_KEYS
 from crane_ros.messages import RELIABLE_QOS, SampleClock
@@ -108,9 +108,11 @@ def test_a_realtime_bag_reruns_from_its_first_estimate_and_an_altered_command_is
     assert running.recording_problem() is None
     same = rerun(Bag(bag), None, [], tmp_path / 'rerun')
     assert same.mode == 'realtime' and not same.missing and same.compared >= 30
-    # started from the recorded state: the first estimate within 1e-4 (7.5e-4 from rest)
-    assert same.first_estimate_difference < 1e-4
-    # (every command within TOLERANCES['realtime'] is not yet so: README, the replay row)
+    # the fresh estimator, fed the recorded commands from the recorded filter's state and
+    # covariance (its age fitted), reproduces the recorded estimates; every command passes
+    assert same.filter_start[0] == 'steady' and same.estimate_difference <= 1e-12
+    # (every command within TOLERANCE is not yet so: where the recorded controller, after a
+    # long solve, took a later estimate than the first of its instant; README, replay row)
     # a copy with one command changed by 0.1 m/s^2, one the re-run had matched: that
     # instant is reported beyond the tolerance, exit 1
     clock = SampleClock(config.timing.t_0)
@@ -130,7 +132,7 @@ def test_a_realtime_bag_reruns_from_its_first_estimate_and_an_altered_command_is
     rows = [line.split() for line in capsys.readouterr().out.splitlines()]
     row = next(r for r in rows if r[:2] == ['cmd/accel', f'{chosen.sample * clock.t_0:.4f}'])
     assert float(row[2]) == pytest.approx(chosen.recorded + 0.1, abs=1e-5) and row[-1] == '*'
-    assert float(row[4]) > TOLERANCES['realtime']
+    assert float(row[4]) > TOLERANCE
 
 
 def recorded_topics(bag: Path) -> set[str]:

@@ -322,8 +322,7 @@ def run_replay(args: argparse.Namespace) -> int:
             return 1
         print(f'{bag.path} ({result.mode}) re-run through a fresh estimator and controller '
               f'(ROS_DOMAIN_ID={result.domain_id}; logs in {Path(args.out) / "logs"}):')
-        tolerance = (replay.TOLERANCES[result.mode] if args.tolerance is None
-                     else args.tolerance)
+        tolerance = replay.TOLERANCE if args.tolerance is None else args.tolerance
         outside = result.outside(tolerance)
         print(f'  {"topic":<13}{"instant_s":>10}{"recorded":>14}{"re-run":>14}{"difference":>12}')
         for pair in result.pairs:
@@ -337,8 +336,12 @@ def run_replay(args: argparse.Namespace) -> int:
                 print(f'  max |{topic} difference|  {largest.difference:.3g} {unit} at '
                       f'{largest.sample * result.t_0:.4f} s')
         print(f'  outside the tolerance      {len(outside)} (* above)')
-        print(f'  first estimate difference  {result.first_estimate_difference:.3g} (fresh '
-              'against recorded)')
+        if result.filter_start is not None:
+            covariance, first = result.filter_start
+            print(f'  recorded filter            from {covariance} at sample 0, first '
+                  f'measurement at {first * result.t_0:.4f} s (fitted to its estimates)')
+        print(f'  max |estimate difference|  {result.estimate_difference:.3g} (fresh against '
+              'recorded, any component)')
         if result.lost_from is not None:
             print(f'  the bag lost measurements  from sample {result.lost_from} (a best-effort '
                   'sensor, or a recorder too far behind): the re-run stops there')
@@ -639,8 +642,7 @@ def parser() -> argparse.ArgumentParser:
     add_set_option(play)
     play.add_argument('--tolerance', type=float, default=None,
                       help='--rerun: largest acceleration difference that passes [m/s^2] '
-                      '(the force x (M + m), the speed x t_c; default 1e-9 for a lockstep '
-                      'bag, 0.05 for a realtime one)')
+                      '(the force x (M + m), the speed x t_c; default 1e-9, replay.TOLERANCE)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
     play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
     report = commands.add_parser('report', help='metrics table and figures of bags, overlaid')

@@ -33,7 +33,7 @@ from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, pa
                                        Processes, ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
-from crane_core.sensing import measured_state
+from crane_core.sensing import identify_filter_start, measured_state, Measurement
 from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
                                 goal_message, LATCHED_QOS, read_joint_state, RELIABLE_QOS,
                                 SampleClock, stamp_ns)
@@ -43,6 +43,8 @@ CLOCK_TOPIC = '/clock'
 RERUN_NODES = ('estimator_node', 'controller_node')
 # realtime: the fresh nodes run at the feed's pace; the controller's watchdog must not stop it
 RERUN_ESTIMATE_TIMEOUT_S = 10.0
+# realtime: the fresh estimator's input, the recorded commands (its cmd/accel remapped here)
+RECORDED_COMMANDS = 'rerun/recorded/cmd/accel'
 
 
 @dataclass
@@ -164,13 +166,14 @@ COMMAND_TOPICS = {
     'cmd/velocity': (TwistStamped, lambda message: message.twist.linear.x, 'm/s'),
 }
 PACING = ('cmd/accel', 'cmd/force')    # every controller sends these: the feed waits on them
-# the largest cmd/accel difference that passes [m/s^2], by the recorded mode. Lockstep: the
-# same inputs give the same command. Realtime: the fresh filter starts from the first
-# recorded estimate with the steady covariance, but the recorded filter's covariance there
-# depends on what it took before the bag began (the measurements best effort lost, its
-# age): 1e-7 to 1e-5 in the estimate, which the shrinking-horizon MPC amplifies near T.
-# Largest measured over three bags of converged estimators (README): 0.0194 m/s^2, 0.211 N
-TOLERANCES = {'lockstep': 1e-9, 'realtime': 0.05}
+# the largest cmd/accel difference that passes [m/s^2]: the same inputs give the same
+# commands. Lockstep, and realtime too: the fresh estimator takes the recorded commands from
+# the recorded filter's state and covariance, and its estimates are the recorded ones (0 on
+# seven bags), and so are the commands the fresh controller decides on the estimate the
+# recorded one did (0 on four of them). Where they differ it decided on another: its
+# realtime estimate subscription keeps the newest only, so after a long solve it takes a
+# later one (6.5e-3 m/s^2 in one bag: 70 ms later), which the feed does not yet reproduce
+TOLERANCE = 1e-9
 
 
 @dataclass
@@ -183,7 +186,10 @@ class RerunResult:
     beyond_the_bag: int            # recorded commands whose measurements the bag lacks
     lost_from: int | None          # the first measurement sample the recording lost, if any
     after_the_move: int            # recorded commands after the move's hold: not compared
-    first_estimate_difference: float   # fresh vs recorded, largest component, first one fed
+    estimate_difference: float     # fresh vs recorded, the largest component of any estimate
+    # realtime: how the recorded filter started (covariance at sample 0, first measurement),
+    # as identified from the bag's first estimates
+    filter_start: tuple[str, int] | None
     # per topic: its tolerance per unit of the acceleration's (M + m for the force, t_c for
     # the speed: an acceleration difference held over a period)
     scales: dict[str, float]
@@ -251,17 +257,20 @@ class Recorded:
     measurements: list[tuple[BagMessage, int]]   # in log order, with their samples
     moves: list[AcceptedMove]                    # accepted, in order
     decided_on: dict[int, int]                   # realtime: move start -> estimate sample
+    planned_from: dict[int, tuple]               # plan stamp -> its first state (p, theta, ...)
     commands: dict[str, dict[int, float]]        # topic suffix -> instant -> value
     estimated: dict[int, tuple]                  # sample -> recorded estimate (p, v, ...)
+    accel_messages: list[BagMessage]             # cmd/accel as recorded, in log order
 
 
 def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
     """Read the measurements, estimates, accepted moves and commands of a bag, in log order.
 
     The estimate a realtime move was decided on is the latest one recorded before its
-    acceptance on goal/status (the controller decides on its latest estimate).
+    acceptance on goal/status (the controller decides on its latest estimate), unless the
+    move's first plan says which (``RerunDriver.decided_on``).
     """
-    suffixes = ('measurements', 'estimate', 'goal/status', *COMMAND_TOPICS)
+    suffixes = ('measurements', 'estimate', 'goal/status', 'plan', *COMMAND_TOPICS)
     names = {}
     for suffix in suffixes:
         name = next((t.name for t in bag.topics if t.name.endswith('/' + suffix)), None)
@@ -271,7 +280,7 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
                if suffix not in names.values()]
     if missing:
         raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
-    recorded = Recorded([], [], {}, {}, {})
+    recorded = Recorded([], [], {}, {}, {}, {}, [])
     latest_estimate = None
     for message in bag.messages(list(names)):
         suffix = names[message.topic]
@@ -286,7 +295,14 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
             if move is not None:
                 recorded.moves.append(move)
                 recorded.decided_on[move.start_sample] = latest_estimate
+        elif suffix == 'plan':
+            plan = deserialize_message(message.data, JointTrajectory)
+            if plan.points:
+                recorded.planned_from.setdefault(clock.sample(plan.header.stamp), (
+                    *plan.points[0].positions, *plan.points[0].velocities))
         else:
+            if suffix == 'cmd/accel':
+                recorded.accel_messages.append(message)
             kind, value, _ = COMMAND_TOPICS[suffix]
             command = deserialize_message(message.data, kind)
             recorded.commands.setdefault(suffix, {})[clock.sample(command.header.stamp)] = \
@@ -294,6 +310,10 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
     if not recorded.moves:
         raise GraphError(f'{bag.path} holds no accepted move on goal/status')
     return recorded
+
+
+# a recorded estimate is the one a plan starts from if they differ by at most this (rounding)
+PLANNED_FROM = 1e-12
 
 
 class RerunDriver(SpunNode):
@@ -304,10 +324,14 @@ class RerunDriver(SpunNode):
     Realtime: each measurement goes out once the estimate of the one before is in, and the
     command a recorded estimate answered (the first at or after its instant less the lead,
     the realtime controller's rule) before the next: so the fresh nodes take the estimates
-    and commands in the recorded order, whatever the time each takes here.
+    and commands in the recorded order, whatever the time each takes here. The fresh
+    estimator's input is the recorded cmd/accel (``RECORDED_COMMANDS``), each published
+    before the measurements recorded after it, so that it takes what the recorded one took
+    and the fresh controller's commands do not feed back into the estimates.
     """
 
-    def __init__(self, config: CraneConfig, period: float, topics: list[str]):
+    def __init__(self, config: CraneConfig, period: float, topics: list[str],
+                 recorded_commands: bool = False):
         super().__init__('crane_rerun')
         self.clock = SampleClock(config.timing.t_0)
         self.delay_samples = round(config.sensing.delay / config.timing.t_0)
@@ -317,6 +341,9 @@ class RerunDriver(SpunNode):
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
         self.goal = self.node.create_publisher(JointTrajectory, 'goal', LATCHED_QOS)
+        self.recorded_commands = (self.node.create_publisher(AccelStamped, RECORDED_COMMANDS,
+                                                             RELIABLE_QOS)
+                                  if recorded_commands else None)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
         for topic in topics:
@@ -352,7 +379,9 @@ class RerunDriver(SpunNode):
             return (self.measurements.get_subscription_count() > 0
                     and self.goal.get_subscription_count() > 0
                     and self.node.count_subscribers('estimate') >= 2
-                    and self.node.count_publishers('cmd/force') > 0)
+                    and self.node.count_publishers('cmd/force') > 0
+                    and (self.recorded_commands is None
+                         or self.recorded_commands.get_subscription_count() > 0))
         if not self.wait_until(connected, GRAPH_TIMEOUT_S, check):
             raise GraphError('the fresh estimator and controller did not connect within '
                              f'{GRAPH_TIMEOUT_S:.0f} s')
@@ -404,10 +433,19 @@ class RerunDriver(SpunNode):
     def decided_on(self, recorded: Recorded, move: AcceptedMove) -> int:
         """Return the recorded estimate a realtime move was decided on.
 
-        The latest one recorded before its acceptance and at least the lead before its start
-        (the controller's rule: the recorder may have had a later estimate than the
-        controller when it decided).
+        The one its first plan starts from (a controller that plans, the MPC, publishes the
+        state it planned from at the move's start); else the latest one recorded before its
+        acceptance and at least the lead before its start (the controller's rule: the
+        recorder may have had a later estimate than the controller when it decided; measured
+        on MPC bags, it had one 30-100 ms later).
         """
+        planned = recorded.planned_from.get(move.start_sample)
+        if planned is not None:
+            def distance(sample: int) -> float:
+                return max(abs(a - b) for a, b in zip(recorded.estimated[sample], planned))
+            closest = min(recorded.estimated, key=distance)
+            if distance(closest) <= PLANNED_FROM:
+                return closest
         latest = min(recorded.decided_on[move.start_sample], move.start_sample - self.lead)
         return max(sample for sample in recorded.estimated if sample <= latest)
 
@@ -417,14 +455,24 @@ class RerunDriver(SpunNode):
 
         Each move's goal goes out once the estimate it was decided on is in; each recorded
         command instant is waited for once an estimate at or after it less the lead is in.
+        The recorded commands received before a measurement go to the fresh estimator
+        before it. A command is stamped for its instant and sent the lead before it (20
+        measurements), so it is in long before a measurement that needs it (waiting for an
+        acknowledgement costs Fast DDS's heartbeat period, 3 s, a command).
         """
         pending = sorted(instants)
-        goals = {self.decided_on(recorded, move): move for move in recorded.moves}
+        # a move decided on the bag's first estimate, where the fresh filter starts (it
+        # publishes none there), goes after its first: the nearest the feed has
+        first = measurements[0][1] + self.delay_samples if measurements else 0
+        goals = {max(self.decided_on(recorded, move), first): move for move in recorded.moves}
+        inputs = list(recorded.accel_messages)
         last = None
         for message, sample in measurements:
             if sample == last:
                 continue
             arrival = sample + self.delay_samples
+            while inputs and inputs[0].log_time_ns < message.log_time_ns:
+                self.recorded_commands.publish(inputs.pop(0).data)
             self._publish(message, sample)
             self._wait_repeating(lambda: arrival in self.estimates, message, check,
                                  f'estimate for sample {arrival}')
@@ -454,19 +502,49 @@ def recorded_move_end(moves: list[AcceptedMove], config: CraneConfig) -> float:
                                           / config.timing.t_0)
 
 
+# realtime: the recorded filter's age is identified from the bag's first estimates, up to
+IDENTIFY_ESTIMATES = 20
+IDENTIFY_MAX_AGE = 400       # measurements (2 s at 200 Hz); an older filter's is near steady
+
+
 def realtime_start(recorded: Recorded, config: CraneConfig) -> tuple[int, np.ndarray]:
     """Return the sample and state [p, v, theta, omega] of the recorded filter at its start.
 
-    That is the measurement of the bag's first estimate. The fresh filter starts there, from
-    that state, with the steady covariance: a realtime estimator has run before the recorder
-    subscribed (on a crane, for hours), and its first measurements are not in the bag.
+    That is the measurement of the bag's first estimate: the fresh filter starts there, from
+    that state (a realtime estimator ran before the recorder subscribed).
     """
     if not recorded.estimated:
         raise GraphError('the bag holds no estimate: a realtime re-run starts from the first')
     delay_samples = round(config.sensing.delay / config.timing.t_0)
     arrival = min(recorded.estimated)
-    p, theta, v, omega = recorded.estimated[arrival]
-    return arrival - delay_samples, measured_state(config, (p, v, theta, omega), delay_samples)
+    return (arrival - delay_samples,
+            measured_state(config, as_state(recorded.estimated[arrival]), delay_samples))
+
+
+def recorded_filter_start(recorded: Recorded, start: int, state: np.ndarray,
+                          feed: list[tuple[BagMessage, int]],
+                          config: CraneConfig) -> tuple[str, int, float]:
+    """Return how the recorded filter started: its covariance at sample 0, first measurement.
+
+    Its covariance at the bag's start depends on them (the recorded filter took its first
+    measurements before the recorder subscribed), not on the measurements' values: found
+    from the bag's first estimates (``identify_filter_start``), with the largest estimate
+    difference of the fit.
+    """
+    measurements = []
+    for message, sample in feed[:IDENTIFY_ESTIMATES]:
+        p, theta = read_joint_state(message.data).position
+        measurements.append(Measurement(sample, p, theta))
+    return identify_filter_start(
+        config, state, start, sorted(recorded.commands['cmd/accel'].items()), measurements,
+        {sample: as_state(estimate) for sample, estimate in recorded.estimated.items()},
+        round(config.sensing.delay / config.timing.t_0), IDENTIFY_MAX_AGE)
+
+
+def as_state(estimate: tuple) -> tuple:
+    """Return [p, v, theta, omega] of an estimate's (p, theta, v, omega) (its JointState)."""
+    p, theta, v, omega = estimate
+    return p, v, theta, omega
 
 
 def realtime_feed(recorded: Recorded, start: int,
@@ -520,6 +598,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         start, state = realtime_start(recorded, config)
         feed, lost_from = realtime_feed(recorded, start,
                                         round(config.sensing.delay / config.timing.t_0))
+        covariance, measured_from, _ = recorded_filter_start(recorded, start, state, feed,
+                                                             config)
     if lost_from is not None:
         feed = [(message, sample) for message, sample in feed if sample < lost_from]
     params = [params_file(options, config)]
@@ -527,11 +607,15 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         params.append(_write_params(out / 'rerun_params.yaml', {
             'crane_controller': {'estimate_timeout': RERUN_ESTIMATE_TIMEOUT_S},
             'crane_estimator': {'initial_state': [float(x) for x in state],
-                                'initial_sample': start, 'initial_covariance': 'steady'}}))
+                                'initial_sample': start, 'initial_covariance': covariance,
+                                'initial_measured_from': measured_from}}))
     os.environ.update(ros_environment(domain.domain_id))
-    processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES)
+    # realtime: the fresh estimator takes the recorded commands, as the recorded one did
+    remaps = {'estimator_node': {'cmd/accel': RECORDED_COMMANDS}} if mode == 'realtime' else {}
+    processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES,
+                          remaps)
     driver = RerunDriver(config, make_controller(options.controller, config).period,
-                         list(recorded.commands))
+                         list(recorded.commands), recorded_commands=mode == 'realtime')
     check = processes.check_alive
     instants = set(recorded.commands['cmd/accel'])
     try:
@@ -564,22 +648,21 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
         beyond_the_bag=len({s for s in instants if s < move_end} - reproducible),
         after_the_move=sum(s >= move_end for s in instants),
         lost_from=lost_from,
-        first_estimate_difference=first_estimate_difference(recorded.estimated,
-                                                            driver.estimates),
+        estimate_difference=estimate_difference(recorded.estimated, driver.estimates),
+        filter_start=(covariance, measured_from) if mode == 'realtime' else None,
         scales={'cmd/accel': 1.0, 'cmd/force': config.plant.M + config.plant.m,
                 'cmd/velocity': config.timing.t_c})
 
 
-def first_estimate_difference(recorded: dict[int, tuple], fresh: dict[int, tuple]) -> float:
-    """Return the largest difference of the first estimate both hold (nan if none).
+def estimate_difference(recorded: dict[int, tuple], fresh: dict[int, tuple]) -> float:
+    """Return the largest difference of any estimate both hold (nan if none).
 
-    A realtime re-run's fresh filter starts from the recorded state with the steady
-    covariance: this says how far the recorded filter's was from steady (and lockstep, 0).
+    0 when the fresh estimator reproduced the recorded one: the same inputs and start.
     """
-    common = sorted(set(recorded) & set(fresh))
+    common = set(recorded) & set(fresh)
     if not common:
         return math.nan
-    return max(abs(a - b) for a, b in zip(recorded[common[0]], fresh[common[0]]))
+    return max(abs(a - b) for sample in common for a, b in zip(recorded[sample], fresh[sample]))
 
 
 def _write_params(path: Path, nodes: dict) -> Path:
