@@ -414,11 +414,28 @@ def run_replay(args: argparse.Namespace) -> int:
         except orchestrate.GraphError as error:
             print(f'crane: the re-run failed: {error}', file=sys.stderr)
             return 1
-        print(f'{bag.path} re-run through a fresh estimator and controller '
+        print(f'{bag.path} ({result.mode}) re-run through a fresh estimator and controller '
               f'(ROS_DOMAIN_ID={result.domain_id}; logs in {Path(args.out) / "logs"}):')
+        tolerance = replay.TOLERANCE if args.tolerance is None else args.tolerance
+        outside = result.outside(tolerance)
+        print(f'  {"topic":<13}{"instant_s":>10}{"recorded":>14}{"re-run":>14}{"difference":>12}')
+        for pair in result.pairs:
+            mark = '  *' if pair in outside else ''
+            print(f'  {pair.topic:<13}{pair.sample * result.t_0:>10.4f}{pair.recorded:>14.6g}'
+                  f'{pair.rerun:>14.6g}{pair.difference:>12.3g}{mark}')
         print(f'  command instants compared  {result.compared}')
-        print(f'  max |accel difference|     {result.max_accel_difference:.3g} m/s^2')
-        print(f'  max |force difference|     {result.max_force_difference:.3g} N')
+        for topic, (_, _, unit) in replay.COMMAND_TOPICS.items():
+            largest = result.largest(topic)
+            if largest is not None:
+                print(f'  max |{topic} difference|  {largest.difference:.3g} {unit} at '
+                      f'{largest.sample * result.t_0:.4f} s')
+        print(f'  outside the tolerance      {len(outside)} (* above)')
+        if result.filter_start is not None:
+            covariance, first = result.filter_start
+            print(f'  recorded filter            from {covariance} at sample 0, first '
+                  f'measurement at {first * result.t_0:.4f} s (fitted to its estimates)')
+        print(f'  max |estimate difference|  {result.estimate_difference:.3g} (fresh against '
+              'recorded, any component)')
         if result.lost_from is not None:
             print(f'  the bag lost measurements  from sample {result.lost_from} (a best-effort '
                   'sensor, or a recorder too far behind): the re-run stops there')
@@ -431,8 +448,9 @@ def run_replay(args: argparse.Namespace) -> int:
         if result.missing:
             print(f'  not answered               {len(result.missing)} (first sample '
                   f'{result.missing[0]})')
-        within = result.within(args.tolerance)
-        print(f'  within {args.tolerance:g}: {"yes" if within else "NO"}')
+        within = result.within(tolerance)
+        print(f'  within {tolerance:g}: {"yes" if within else "NO"} (m/s^2; the force '
+              'x (M + m), the speed x t_c)')
         return 0 if within else 1
     options = replay.PlayOptions(
         rate=args.rate, loop=args.loop, start_offset_s=args.start_offset, topics=args.topics,
@@ -750,8 +768,9 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument('--controller', choices=CONTROLLER_NAMES,
                       help='--rerun with this controller (default: the recorded one)')
     add_set_option(play)
-    play.add_argument('--tolerance', type=float, default=1e-9,
-                      help='--rerun: largest command difference that passes (default 1e-9)')
+    play.add_argument('--tolerance', type=float, default=None,
+                      help='--rerun: largest acceleration difference that passes [m/s^2] '
+                      '(the force x (M + m), the speed x t_c; default 1e-9, replay.TOLERANCE)')
     play.add_argument('--out', default='out/rerun', help='--rerun: output directory')
     play.set_defaults(handler=run_replay, alpha=None, destinations=rerun_destinations)
     move = commands.add_parser('move', help='send a move to a running crane (move_trolley '

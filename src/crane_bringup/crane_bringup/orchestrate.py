@@ -141,8 +141,11 @@ class Processes:
     """
 
     def __init__(self, options: RunOptions, params: list[Path], environment: dict,
-                 names: tuple[str, ...] | None = None):
+                 names: tuple[str, ...] | None = None,
+                 remaps: dict[str, dict[str, str]] | None = None):
+        """Start the nodes ``names`` (default: the options'), each remapped by ``remaps[name]``."""
         self.options, self.params, self.environment = options, params, environment
+        self.remaps = remaps or {}
         self.logs = options.out / 'logs'
         self.logs.mkdir(parents=True, exist_ok=True)
         self.running: dict[str, subprocess.Popen] = {}
@@ -161,6 +164,8 @@ class Processes:
             arguments += ['-p', parameter]
         if options.namespace:
             arguments += ['-r', f'__ns:={options.namespace}']
+        for source, target in self.remaps.get(name, {}).items():
+            arguments += ['-r', f'{source}:={target}']
         mode = 'a' if name in self.running else 'w'         # a restart: its log goes on
         with (self.logs / f'{name}.log').open(mode) as log:
             # A process group of its own: Ctrl-C reaches only this process, which

@@ -17,12 +17,14 @@ import time as wall
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import AccelStamped, WrenchStamped
+from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
+import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.parameter import parameter_value_to_python
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 from crane_bag.qos import playback_profile
@@ -30,17 +32,23 @@ from crane_bag.reader import Bag, BagMessage
 from crane_bringup.domain import claim_domain
 from crane_bringup.goal_client import GoalClient
 from crane_bringup.monitor import CHECK_S, SpunNode
-from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, params_file, Processes,
-                                       ros_environment, RunOptions)
+from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, params_file,
+                                       Processes, ros_environment, RunOptions)
 from crane_core.config import config_document, CraneConfig, load_config
 from crane_core.registry import make_controller
+from crane_core.sensing import identify_filter_start, measured_state, Measurement
 from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
-                                LATCHED_QOS, RELIABLE_QOS, SampleClock, stamp_ns)
+                                LATCHED_QOS, read_joint_state, RELIABLE_QOS,
+                                SampleClock, stamp_ns)
 from crane_ros.parameters import config_backed
 from crane_ros.topics import message_class, profile_from_dict
 
 CLOCK_TOPIC = '/clock'
 RERUN_NODES = ('estimator_node', 'controller_node')
+# realtime: the fresh nodes run at the feed's pace; the controller's watchdog must not stop it
+RERUN_ESTIMATE_TIMEOUT_S = 10.0
+# realtime: the fresh estimator's input, the recorded commands (its cmd/accel remapped here)
+RECORDED_COMMANDS = 'rerun/recorded/cmd/accel'
 
 
 @dataclass
@@ -142,19 +150,80 @@ class Player(SpunNode):
 
 
 @dataclass
+class CommandPair:
+    """One command instant of a re-run: what the bag holds and what the fresh nodes sent."""
+
+    topic: str                     # the command topic's suffix: cmd/accel, ...
+    sample: int                    # the instant, in plant samples
+    recorded: float
+    rerun: float
+
+    @property
+    def difference(self) -> float:
+        return abs(self.rerun - self.recorded)
+
+
+# command topic -> (message type, its value, unit); cmd/velocity for velocity-mode drives
+COMMAND_TOPICS = {
+    'cmd/accel': (AccelStamped, lambda message: message.accel.linear.x, 'm/s^2'),
+    'cmd/force': (WrenchStamped, lambda message: message.wrench.force.x, 'N'),
+    'cmd/velocity': (TwistStamped, lambda message: message.twist.linear.x, 'm/s'),
+}
+PACING = ('cmd/accel', 'cmd/force')    # every controller sends these: the feed waits on them
+# the largest cmd/accel difference that passes [m/s^2]: the same inputs give the same
+# commands. Lockstep, and realtime too: the fresh estimator takes the recorded commands from
+# the recorded filter's state and covariance, and its estimates are the recorded ones (0 on
+# seven bags), and so are the commands the fresh controller decides on the estimate the
+# recorded one did (0 on four of them). Where they differ it decided on another: its
+# realtime estimate subscription keeps the newest only, so after a long solve it takes a
+# later one (6.5e-3 m/s^2 in one bag: 70 ms later), which the feed does not yet reproduce
+TOLERANCE = 1e-9
+
+
+@dataclass
 class RerunResult:
     domain_id: int                 # the ROS domain the fresh nodes ran on
-    compared: int                  # command instants compared
+    mode: str                      # the recorded run's: lockstep or realtime
+    t_0: float                     # [s] a plant sample
+    pairs: list[CommandPair]       # every command compared, by topic and instant
     missing: list[int]             # recorded command samples the fresh nodes did not answer
     beyond_the_bag: int            # recorded commands whose measurements the bag lacks
     lost_from: int | None          # the first measurement sample the recording lost, if any
     after_the_move: int            # recorded commands after the move's hold: not compared
-    max_accel_difference: float    # [m/s^2]
-    max_force_difference: float    # [N]
+    estimate_difference: float     # fresh vs recorded, the largest component of any estimate
+    # realtime: how the recorded filter started (covariance at sample 0, first measurement),
+    # as identified from the bag's first estimates
+    filter_start: tuple[str, int] | None
+    # per topic: its tolerance per unit of the acceleration's (M + m for the force, t_c for
+    # the speed: an acceleration difference held over a period)
+    scales: dict[str, float]
+
+    @property
+    def compared(self) -> int:
+        """Command instants compared."""
+        return len({pair.sample for pair in self.pairs})
+
+    def largest(self, topic: str) -> CommandPair | None:
+        return max((pair for pair in self.pairs if pair.topic == topic),
+                   key=lambda pair: pair.difference, default=None)
+
+    @property
+    def max_accel_difference(self) -> float:    # [m/s^2]
+        pair = self.largest('cmd/accel')
+        return math.inf if pair is None else pair.difference
+
+    @property
+    def max_force_difference(self) -> float:    # [N]
+        pair = self.largest('cmd/force')
+        return math.inf if pair is None else pair.difference
+
+    def outside(self, tolerance: float) -> list[CommandPair]:
+        """Return the pairs beyond ``tolerance`` [m/s^2], scaled to each topic's unit."""
+        return [pair for pair in self.pairs
+                if not pair.difference <= tolerance * self.scales[pair.topic]]
 
     def within(self, tolerance: float) -> bool:
-        return not self.missing and self.compared > 0 and max(
-            self.max_accel_difference, self.max_force_difference) <= tolerance
+        return not self.missing and self.compared > 0 and not self.outside(tolerance)
 
 
 def first_lost_sample(samples: list[int], step: int) -> int | None:
@@ -218,50 +287,145 @@ def recorded_controller_settings(bag: Bag) -> dict:
     return settings
 
 
-class RerunDriver(SpunNode):
-    """Feeds the recorded measurements and goal to the fresh nodes; collects their commands.
+@dataclass
+class Recorded:
+    """What a re-run takes from a bag: the feed, the moves and the commands to compare."""
 
-    A measurement goes out once the fresh controller has sent the command of the interval it
-    closes, as the estimator would hold it otherwise (``wait_for_commands``): the same rule,
-    so the fresh nodes see what the recorded ones saw, in the same order.
+    measurements: list[tuple[BagMessage, int]]   # in log order, with their samples
+    moves: list[AcceptedMove]                    # accepted, in order
+    decided_on: dict[int, int]                   # realtime: move start -> estimate sample
+    planned_from: dict[int, tuple]               # plan stamp -> its first state (p, theta, ...)
+    commands: dict[str, dict[int, float]]        # topic suffix -> instant -> value
+    estimated: dict[int, tuple]                  # sample -> recorded estimate (p, v, ...)
+    accel_messages: list[BagMessage]             # cmd/accel as recorded, in log order
+
+
+def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
+    """Read the measurements, estimates, accepted moves and commands of a bag, in log order.
+
+    The estimate a realtime move was decided on is the latest one recorded before its
+    acceptance on goal/status (the controller decides on its latest estimate), unless the
+    move's first plan says which (``RerunDriver.decided_on``).
+    """
+    suffixes = ('measurements', 'estimate', 'goal/status', 'plan', *COMMAND_TOPICS)
+    names = {}
+    for suffix in suffixes:
+        name = next((t.name for t in bag.topics if t.name.endswith('/' + suffix)), None)
+        if name is not None:
+            names[name] = suffix
+    missing = [suffix for suffix in ('measurements', 'goal/status', *PACING)
+               if suffix not in names.values()]
+    if missing:
+        raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
+    recorded = Recorded([], [], {}, {}, {}, {}, [])
+    latest_estimate = None
+    for message in bag.messages(list(names)):
+        suffix = names[message.topic]
+        if suffix == 'measurements':
+            recorded.measurements.append((message, clock.sample_at(stamp_ns(message.data))))
+        elif suffix == 'estimate':
+            estimate = read_joint_state(message.data)
+            latest_estimate = clock.sample_at(estimate.stamp_ns)
+            recorded.estimated[latest_estimate] = estimate.position + estimate.velocity
+        elif suffix == 'goal/status':
+            move = accepted_move(deserialize_message(message.data, DiagnosticStatus))
+            if move is not None:
+                recorded.moves.append(move)
+                recorded.decided_on[move.start_sample] = latest_estimate
+        elif suffix == 'plan':
+            plan = deserialize_message(message.data, JointTrajectory)
+            if plan.points:
+                recorded.planned_from.setdefault(clock.sample(plan.header.stamp), (
+                    *plan.points[0].positions, *plan.points[0].velocities))
+        else:
+            if suffix == 'cmd/accel':
+                recorded.accel_messages.append(message)
+            kind, value, _ = COMMAND_TOPICS[suffix]
+            command = deserialize_message(message.data, kind)
+            recorded.commands.setdefault(suffix, {})[clock.sample(command.header.stamp)] = \
+                value(command)
+    if not recorded.moves:
+        raise GraphError(f'{bag.path} holds no accepted move on goal/status')
+    return recorded
+
+
+# a recorded estimate is the one a plan starts from if they differ by at most this (rounding)
+PLANNED_FROM = 1e-12
+
+
+class RerunDriver(SpunNode):
+    """Feeds the recorded measurements and moves to the fresh nodes; collects their commands.
+
+    Lockstep: a measurement goes out once the fresh controller has sent the command of the
+    interval it closes, as the estimator would hold it otherwise (``wait_for_commands``).
+    Realtime: each measurement goes out once the estimate of the one before is in, and the
+    command a recorded estimate answered (the first at or after its instant less the lead,
+    the realtime controller's rule) before the next: so the fresh nodes take the estimates
+    and commands in the recorded order, whatever the time each takes here. The fresh
+    estimator's input is the recorded cmd/accel (``RECORDED_COMMANDS``), each published
+    before the measurements recorded after it, so that it takes what the recorded one took
+    and the fresh controller's commands do not feed back into the estimates.
     """
 
-    def __init__(self, config: CraneConfig, period: float):
+    def __init__(self, config: CraneConfig, period: float, topics: list[str],
+                 recorded_commands: bool = False):
         super().__init__('crane_rerun')
         self.clock = SampleClock(config.timing.t_0)
         self.delay_samples = round(config.sensing.delay / config.timing.t_0)
         self.samples_per_command = round(period / config.timing.t_0)
-        self.accels: dict[int, float] = {}
-        self.forces: dict[int, float] = {}
+        self.lead = self.samples_per_command if config.timing.prepare_ahead else 0
+        self.commands: dict[str, dict[int, float]] = {topic: {} for topic in topics}
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
         self.goals = GoalClient(self, RELIABLE_QOS)
+        self.recorded_commands = (self.node.create_publisher(AccelStamped, RECORDED_COMMANDS,
+                                                             RELIABLE_QOS)
+                                  if recorded_commands else None)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
-        self.node.create_subscription(AccelStamped, 'cmd/accel', self._on_accel, RELIABLE_QOS)
-        self.node.create_subscription(WrenchStamped, 'cmd/force', self._on_force, RELIABLE_QOS)
-        self.estimates = 0
+        for topic in topics:
+            kind, value, _ = COMMAND_TOPICS[topic]
+            self.node.create_subscription(kind, topic, self._collector(topic, value),
+                                          RELIABLE_QOS)
+        self.estimates: dict[int, tuple] = {}      # sample -> fresh (p, theta, v, omega)
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
         self._start()
 
     def _on_estimate(self, message: JointState) -> None:
-        self.estimates += 1
+        self.estimates[self.clock.sample(message.header.stamp)] = (*message.position,
+                                                                   *message.velocity)
         self._notify()
 
-    def _on_accel(self, message: AccelStamped) -> None:
-        self.accels[self.clock.sample(message.header.stamp)] = message.accel.linear.x
-        self._notify()
+    def _collector(self, topic: str, value):
+        def collect(message) -> None:
+            self.commands[topic][self.clock.sample(message.header.stamp)] = value(message)
+            self._notify()
+        return collect
 
-    def _on_force(self, message: WrenchStamped) -> None:
-        self.forces[self.clock.sample(message.header.stamp)] = message.wrench.force.x
-        self._notify()
+    def send_goal(self, move: AcceptedMove, check) -> None:
+        """Send the recorded move as a move_trolley goal: p_d, T, and in realtime its start.
+
+        Only the acceptance is waited for: in lockstep the controller may decide the start on
+        an estimate still to come, from measurements this driver has yet to feed.
+        """
+        start = self.clock.stamp(move.start_sample) if self.recorded_commands else None
+        if not self.goals.request(move.target, move.duration, GRAPH_TIMEOUT_S, check,
+                                  start=start).accepted:
+            raise GraphError(f'the fresh controller refused the recorded goal: p_d = '
+                             f'{move.target} m in T = {move.duration} s (see its log)')
+
+    def answered(self, instant: int) -> bool:
+        """Whether the fresh controller has sent every pacing command up to ``instant``."""
+        return all(max(self.commands[topic], default=-1) >= instant for topic in PACING)
 
     def wait_connected(self, check) -> None:
         def connected() -> bool:
             return (self.measurements.get_subscription_count() > 0
                     and self.goals.action.server_is_ready()
                     and self.node.count_subscribers('estimate') >= 2
-                    and self.node.count_publishers('cmd/force') > 0)
+                    and self.node.count_publishers('cmd/force') > 0
+                    and (self.recorded_commands is None
+                         or self.recorded_commands.get_subscription_count() > 0))
         if not self.wait_until(connected, GRAPH_TIMEOUT_S, check):
             raise GraphError('the fresh estimator and controller did not connect within '
                              f'{GRAPH_TIMEOUT_S:.0f} s')
@@ -285,130 +449,271 @@ class RerunDriver(SpunNode):
                                  f'{GRAPH_TIMEOUT_S:.0f} s')
             self.measurements.publish(measurement.data)
 
-    def send_goal(self, move: AcceptedMove, check) -> None:
-        """Send the bag's accepted goal to the fresh controller, as an action goal.
+    def _publish(self, message: BagMessage, sample: int) -> None:
+        self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
+        self.measurements.publish(message.data)
 
-        Only the acceptance is waited for: in lockstep the controller may decide the start on
-        an estimate still to come, from measurements this driver has yet to feed.
+    def feed_lockstep(self, measurements, moves: list[AcceptedMove], check) -> int:
+        """Feed a lockstep recording; return the last measurement's sample.
+
+        Each move's goal goes out before the measurement whose estimate prepares its first
+        instant: the controller keeps it until the estimate of an instant not yet answered,
+        at which the plant waits until its command comes.
         """
-        if not self.goals.request(move.target, move.duration, GRAPH_TIMEOUT_S, check).accepted:
-            raise GraphError(f'the fresh controller refused the recorded goal: p_d = '
-                             f'{move.target} m in T = {move.duration} s (see its log)')
-
-    def feed(self, recorded: list[tuple[str, BagMessage, int | None]], check) -> int:
-        """Publish the goal and the measurements (with their samples); return the last one's."""
-        last, latest_sent = None, None
-        for kind, message, sample in recorded:
-            if kind == 'goal':                      # decided on an estimate, as recorded
-                self._wait_repeating(lambda: self.estimates > 0, latest_sent, check,
-                                     'estimate')
-                self.send_goal(message, check)
-                continue
+        last, latest_sent, moves = None, None, list(moves)
+        for message, sample in measurements:
             if sample == last:                      # the recorded graph was waiting: a repeat
                 continue
+            if moves and sample + self.delay_samples >= moves[0].start_sample - self.lead:
+                self.send_goal(moves.pop(0), check)     # it waits for its instant's estimate
             needed = self.needed_command(sample)
             if needed is not None:
-                self._wait_repeating(lambda: max(self.accels, default=-1) >= needed
-                                     and max(self.forces, default=-1) >= needed, latest_sent,
-                                     check, f'command for sample {needed}')
-            self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
-            self.measurements.publish(message.data)
+                self._wait_repeating(lambda: self.answered(needed), latest_sent, check,
+                                     f'command for sample {needed}')
+            self._publish(message, sample)
             last, latest_sent = sample, message
         return last
 
+    def decided_on(self, recorded: Recorded, move: AcceptedMove) -> int:
+        """Return the recorded estimate a realtime move was decided on.
 
-def recorded_move_end(bag: Bag, config: CraneConfig) -> float:
-    """Return the sample the recorded move's hold window ends at (inf if the bag lacks it).
+        The one its first plan starts from (a controller that plans, the MPC, publishes the
+        state it planned from at the move's start); else the latest one recorded before its
+        acceptance and at least the lead before its start (the controller's rule: the
+        recorder may have had a later estimate than the controller when it decided; measured
+        on MPC bags, it had one 30-100 ms later).
+        """
+        planned = recorded.planned_from.get(move.start_sample)
+        if planned is not None:
+            def distance(sample: int) -> float:
+                return max(abs(a - b) for a, b in zip(recorded.estimated[sample], planned))
+            closest = min(recorded.estimated, key=distance)
+            if distance(closest) <= PLANNED_FROM:
+                return closest
+        latest = min(recorded.decided_on[move.start_sample], move.start_sample - self.lead)
+        return max(sample for sample in recorded.estimated if sample <= latest)
+
+    def feed_realtime(self, measurements, recorded: Recorded, instants: list[int],
+                      check) -> int:
+        """Feed a realtime recording in its recorded order; return the last sample fed.
+
+        Each move's goal goes out once the estimate it was decided on is in; each recorded
+        command instant is waited for once an estimate at or after it less the lead is in.
+        The recorded commands received before a measurement go to the fresh estimator
+        before it. A command is stamped for its instant and sent the lead before it (20
+        measurements), so it is in long before a measurement that needs it (waiting for an
+        acknowledgement costs Fast DDS's heartbeat period, 3 s, a command).
+        """
+        pending = sorted(instants)
+        # a move decided on the bag's first estimate, where the fresh filter starts (it
+        # publishes none there), goes after its first: the nearest the feed has
+        first = measurements[0][1] + self.delay_samples if measurements else 0
+        goals = {max(self.decided_on(recorded, move), first): move for move in recorded.moves}
+        inputs = list(recorded.accel_messages)
+        last = None
+        for message, sample in measurements:
+            if sample == last:
+                continue
+            arrival = sample + self.delay_samples
+            while inputs and inputs[0].log_time_ns < message.log_time_ns:
+                self.recorded_commands.publish(inputs.pop(0).data)
+            self._publish(message, sample)
+            self._wait_repeating(lambda: arrival in self.estimates, message, check,
+                                 f'estimate for sample {arrival}')
+            last = sample
+            move = goals.get(arrival)
+            if move is not None:
+                self.send_goal(move, check)
+                self._wait_repeating(lambda: self.answered(move.start_sample), message, check,
+                                     f'first command of the move at sample {move.start_sample}')
+            while pending and (arrival >= pending[0] - self.lead
+                               or move is not None and pending[0] <= move.start_sample):
+                instant = pending[0]
+                self._wait_repeating(lambda: self.answered(instant), message, check,
+                                     f'command for sample {instant}')
+                pending = [later for later in pending if not self.answered(later)]
+        return last
+
+
+def recorded_move_end(moves: list[AcceptedMove], config: CraneConfig) -> float:
+    """Return the sample the last recorded move's hold window ends at.
 
     A command from there on acts after the move: the recorded graph went on holding, and at
     the stop signal its controller braked (at that very sample, on a busy machine), which a
     re-run cannot reproduce.
     """
-    topic = next((t.name for t in bag.topics if t.name.endswith('/goal/status')), None)
-    moves = [] if topic is None else [
-        move for move in (accepted_move(deserialize_message(m.data, DiagnosticStatus))
-                          for m in bag.messages([topic])) if move is not None]
-    if not moves:
-        return math.inf
     return moves[-1].start_sample + round((moves[-1].duration + config.metrics.hold_window)
                                           / config.timing.t_0)
+
+
+# realtime: the recorded filter's age is identified from the bag's first estimates, up to
+IDENTIFY_ESTIMATES = 20
+IDENTIFY_MAX_AGE = 400       # measurements (2 s at 200 Hz); an older filter's is near steady
+
+
+def realtime_start(recorded: Recorded, config: CraneConfig) -> tuple[int, np.ndarray]:
+    """Return the sample and state [p, v, theta, omega] of the recorded filter at its start.
+
+    That is the measurement of the bag's first estimate: the fresh filter starts there, from
+    that state (a realtime estimator ran before the recorder subscribed).
+    """
+    if not recorded.estimated:
+        raise GraphError('the bag holds no estimate: a realtime re-run starts from the first')
+    delay_samples = round(config.sensing.delay / config.timing.t_0)
+    arrival = min(recorded.estimated)
+    return (arrival - delay_samples,
+            measured_state(config, as_state(recorded.estimated[arrival]), delay_samples))
+
+
+def recorded_filter_start(recorded: Recorded, start: int, state: np.ndarray,
+                          feed: list[tuple[BagMessage, int]],
+                          config: CraneConfig) -> tuple[str, int, float]:
+    """Return how the recorded filter started: its covariance at sample 0, first measurement.
+
+    Its covariance at the bag's start depends on them (the recorded filter took its first
+    measurements before the recorder subscribed), not on the measurements' values: found
+    from the bag's first estimates (``identify_filter_start``), with the largest estimate
+    difference of the fit.
+    """
+    measurements = []
+    for message, sample in feed[:IDENTIFY_ESTIMATES]:
+        p, theta = read_joint_state(message.data).position
+        measurements.append(Measurement(sample, p, theta))
+    return identify_filter_start(
+        config, state, start, sorted(recorded.commands['cmd/accel'].items()), measurements,
+        {sample: as_state(estimate) for sample, estimate in recorded.estimated.items()},
+        round(config.sensing.delay / config.timing.t_0), IDENTIFY_MAX_AGE)
+
+
+def as_state(estimate: tuple) -> tuple:
+    """Return [p, v, theta, omega] of an estimate's (p, theta, v, omega) (its JointState)."""
+    p, theta, v, omega = estimate
+    return p, v, theta, omega
+
+
+def realtime_feed(recorded: Recorded, start: int,
+                  delay_samples: int) -> tuple[list[tuple[BagMessage, int]], int | None]:
+    """Return the measurements a realtime estimator took after ``start``; where the bag lost one.
+
+    A realtime estimator takes its measurements best effort: one with no recorded estimate
+    (at its arrival) never reached it, and is left out, as it was. From a recorded estimate
+    without its measurement on, the bag cannot say what the estimator took: the re-run stops
+    there.
+    """
+    fed = [(message, sample) for message, sample in recorded.measurements
+           if sample > start and sample + delay_samples in recorded.estimated]
+    measured = {sample + delay_samples for _, sample in recorded.measurements}
+    lost = sorted(arrival for arrival in recorded.estimated
+                  if arrival > start + delay_samples and arrival not in measured)
+    lost_from = lost[0] - delay_samples if lost else None
+    return [(m, s) for m, s in fed if lost_from is None or s < lost_from], lost_from
 
 
 def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
           domain_id: int | None = None) -> RerunResult:
     """Re-run the recorded move through a fresh estimator and controller; compare commands.
 
-    The nodes run on ``domain_id``, or the environment's ROS_DOMAIN_ID, or a free domain
-    (``claim_domain``), held until they stopped.
+    The fresh nodes run in the recorded mode on the bag's time: /clock is each measurement's
+    stamp as it is fed. The nodes run on ``domain_id``, or the environment's ROS_DOMAIN_ID,
+    or a free domain (``claim_domain``), held until they stopped.
     """
-    if bag.custom_data.get('crane.mode', 'lockstep') != 'lockstep':
-        raise GraphError('a re-run reproduces lockstep recordings; this bag was recorded in '
-                         f'{bag.custom_data.get("crane.mode")} mode')
+    mode = bag.custom_data.get('crane.mode', 'lockstep')
+    if mode not in ('lockstep', 'realtime'):
+        raise GraphError(f'{bag.path} was recorded in mode {mode!r}: a re-run knows lockstep '
+                         'and realtime')
+    _, recorded_config_only = recorded_config(bag, [], out)
+    clock = SampleClock(recorded_config_only.timing.t_0)
+    recorded = read_recording(bag, clock)
     settings = recorded_controller_settings(bag)
-    if 'alpha' in settings:                     # the goal's weight: mpc.alpha in a re-run
-        settings['mpc.alpha'] = settings.pop('alpha')
+    settings.pop('alpha', None)         # the recorded move's own, below
     recorded_sets = [f'{name}={value}' for name, value in settings.items()
                      if name != 'controller_type']
-    config_path, config = recorded_config(bag, recorded_sets + overrides, out)
+    # the alpha of the recorded move (the node's parameter may have changed it), unless --set
+    config_path, config = recorded_config(
+        bag, [*recorded_sets, f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides], out)
     domain = claim_domain(domain_id)
     options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
                          controller=controller or settings.get('controller_type')
                          or bag.custom_data.get('crane.controller_type', 'mpc'),
-                         mode='lockstep', out=out, domain_id=domain.domain_id)
-    names = {suffix: next((t.name for t in bag.topics if t.name.endswith(suffix)), None)
-             for suffix in ('/measurements', '/goal/status', '/cmd/accel', '/cmd/force')}
-    move_end = recorded_move_end(bag, config)
-    if None in names.values():
-        missing = [suffix for suffix, name in names.items() if name is None]
-        raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
-    recorded_accels, recorded_forces, feed = {}, {}, []
-    clock = SampleClock(config.timing.t_0)
-    for message in bag.messages(list(names.values())):
-        if message.topic == names['/cmd/accel']:
-            command = deserialize_message(message.data, AccelStamped)
-            recorded_accels[clock.sample(command.header.stamp)] = command.accel.linear.x
-        elif message.topic == names['/cmd/force']:
-            command = deserialize_message(message.data, WrenchStamped)
-            recorded_forces[clock.sample(command.header.stamp)] = command.wrench.force.x
-        elif message.topic == names['/goal/status']:
-            move = accepted_move(deserialize_message(message.data, DiagnosticStatus))
-            if move is not None:                    # the accepted goal, sent as recorded
-                feed.append(('goal', move, None))
-        else:
-            feed.append(('measurement', message, clock.sample_at(stamp_ns(message.data))))
-    # the fresh estimator cannot go past a measurement the bag lost: feed up to it
-    lost_from = first_lost_sample([sample for kind, _, sample in feed if kind == 'measurement'],
-                                  round(config.sensing.period / config.timing.t_0))
+                         mode=mode, out=out, domain_id=domain.domain_id)
+    move_end = recorded_move_end(recorded.moves, config)
+    if mode == 'lockstep':
+        feed = recorded.measurements
+        # the fresh estimator cannot go past a measurement the bag lost: feed up to it
+        lost_from = first_lost_sample([sample for _, sample in feed],
+                                      round(config.sensing.period / config.timing.t_0))
+    else:
+        start, state = realtime_start(recorded, config)
+        feed, lost_from = realtime_feed(recorded, start,
+                                        round(config.sensing.delay / config.timing.t_0))
+        covariance, measured_from, _ = recorded_filter_start(recorded, start, state, feed,
+                                                             config)
     if lost_from is not None:
-        feed = [entry for entry in feed if entry[0] == 'goal' or entry[2] < lost_from]
+        feed = [(message, sample) for message, sample in feed if sample < lost_from]
+    params = [params_file(options, config)]
+    if mode == 'realtime':                  # the re-run's pace is not a crane's
+        params.append(_write_params(out / 'rerun_params.yaml', {
+            'crane_controller': {'estimate_timeout': RERUN_ESTIMATE_TIMEOUT_S},
+            'crane_estimator': {'initial_state': [float(x) for x in state],
+                                'initial_sample': start, 'initial_covariance': covariance,
+                                'initial_measured_from': measured_from}}))
     os.environ.update(ros_environment(domain.domain_id))
-    processes = Processes(options, [params_file(options, config)],
-                          ros_environment(domain.domain_id), RERUN_NODES)
-    driver = RerunDriver(config, make_controller(options.controller, config).period)
+    # realtime: the fresh estimator takes the recorded commands, as the recorded one did
+    remaps = {'estimator_node': {'cmd/accel': RECORDED_COMMANDS}} if mode == 'realtime' else {}
+    processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES,
+                          remaps)
+    driver = RerunDriver(config, make_controller(options.controller, config).period,
+                         list(recorded.commands), recorded_commands=mode == 'realtime')
     check = processes.check_alive
+    instants = set(recorded.commands['cmd/accel'])
     try:
         driver.wait_connected(check)
-        last_fed = driver.feed(feed, check)
+        if mode == 'lockstep':
+            last_fed = driver.feed_lockstep(feed, recorded.moves, check)
+        else:
+            last_fed = driver.feed_realtime(feed, recorded, [
+                s for s in instants if s < move_end], check)
         # a command whose estimate needs measurements after the bag's last one (the sensor
-        # stopped first) cannot be re-run: those are left out, and said so
-        reproducible = {s for s in recorded_accels if s in recorded_forces
-                        and s - driver.delay_samples <= last_fed and s < move_end}
+        # stopped first) cannot be re-run: left out, and said so (in realtime the estimate a
+        # command comes from is the lead before its instant)
+        ahead = driver.lead if mode == 'realtime' else 0
+        reproducible = {s for s in instants
+                        if all(s in recorded.commands[topic] for topic in PACING)
+                        and s - ahead - driver.delay_samples <= last_fed and s < move_end}
         last = max(reproducible, default=-1)
-        driver.wait_until(lambda: max(driver.accels, default=-1) >= last
-                          and max(driver.forces, default=-1) >= last, GRAPH_TIMEOUT_S, check)
+        driver.wait_until(lambda: driver.answered(last), GRAPH_TIMEOUT_S, check)
     finally:
         driver.close()
         processes.stop()
         domain.release()
-    compared = sorted(s for s in reproducible if s in driver.accels and s in driver.forces)
+    pairs = [CommandPair(topic, sample, values[sample], driver.commands[topic][sample])
+             for topic, values in recorded.commands.items() for sample in sorted(reproducible)
+             if sample in values and sample in driver.commands[topic]]
+    answered = {pair.sample for pair in pairs}
     return RerunResult(
-        domain_id=domain.domain_id,
-        compared=len(compared),
-        missing=sorted(reproducible - set(compared)),
-        beyond_the_bag=len({s for s in recorded_accels if s < move_end} - reproducible),
-        after_the_move=sum(s >= move_end for s in recorded_accels),
+        domain_id=domain.domain_id, mode=mode, t_0=config.timing.t_0, pairs=pairs,
+        missing=sorted(reproducible - answered),
+        beyond_the_bag=len({s for s in instants if s < move_end} - reproducible),
+        after_the_move=sum(s >= move_end for s in instants),
         lost_from=lost_from,
-        max_accel_difference=max((abs(driver.accels[s] - recorded_accels[s])
-                                  for s in compared), default=math.inf),
-        max_force_difference=max((abs(driver.forces[s] - recorded_forces[s])
-                                  for s in compared), default=math.inf))
+        estimate_difference=estimate_difference(recorded.estimated, driver.estimates),
+        filter_start=(covariance, measured_from) if mode == 'realtime' else None,
+        scales={'cmd/accel': 1.0, 'cmd/force': config.plant.M + config.plant.m,
+                'cmd/velocity': config.timing.t_c})
+
+
+def estimate_difference(recorded: dict[int, tuple], fresh: dict[int, tuple]) -> float:
+    """Return the largest difference of any estimate both hold (nan if none).
+
+    0 when the fresh estimator reproduced the recorded one: the same inputs and start.
+    """
+    common = set(recorded) & set(fresh)
+    if not common:
+        return math.nan
+    return max(abs(a - b) for sample in common for a, b in zip(recorded[sample], fresh[sample]))
+
+
+def _write_params(path: Path, nodes: dict) -> Path:
+    path.write_text(yaml.safe_dump({node_key(name): {'ros__parameters': values}
+                                    for name, values in nodes.items()}, sort_keys=False))
+    return path

@@ -73,7 +73,7 @@ class StateEstimator:
     """
 
     def __init__(self, config: CraneConfig, start_state=(0.0, 0.0, 0.0, 0.0),
-                 start_sample: int = 0):
+                 start_sample: int = 0, start_covariance=None):
         self._t_0 = config.timing.t_0
         sensing = config.sensing
         self._accel_noise = config.estimator.accel_noise
@@ -81,7 +81,9 @@ class StateEstimator:
                                            sensing.swing_noise**2])
         self._observe = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         self._x = np.array(start_state, dtype=float)
-        self._covariance = np.eye(4) * config.estimator.initial_std**2
+        self._covariance = (np.eye(4) * config.estimator.initial_std**2
+                            if start_covariance is None
+                            else np.array(start_covariance, dtype=float))
         self._sample = start_sample
         self._commands = CommandedAccelerations(self._t_0, config.plant, (start_sample, 0.0))
         self.dropped = 0
@@ -126,3 +128,97 @@ class StateEstimator:
     def estimate(self, at: int) -> np.ndarray:
         """Return [p, v, theta, omega] predicted to plant sample ``at`` (>= the last measured)."""
         return self._commands.predict(self._x, self._sample, max(at, self._sample))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """The covariance of the filter's state at its last measurement (a copy)."""
+        return self._covariance.copy()
+
+
+def steady_covariance(config: CraneConfig, max_measurements: int = 1_000_000) -> np.ndarray:
+    """Return the covariance the filter converges to, measuring every ``sensing.period``.
+
+    The fixed point of the filter's own predict/update (the discrete Riccati equation's
+    solution, after the update): a long-running estimator's covariance, whatever it started
+    from, so a filter started elsewhere from a recorded state takes its measurements alike.
+    Iterated until a step changes it no more than rounding does.
+    """
+    covariance = None
+    for following in _covariances(config, max_measurements):
+        if covariance is not None and (np.max(np.abs(following - covariance))
+                                       <= 1e-14 * np.max(np.abs(following))):
+            return following
+        covariance = following
+    raise ValueError(f'the estimator covariance did not converge in {max_measurements} '
+                     'measurements (estimator.accel_noise, sensing.period)')
+
+
+def _covariances(config: CraneConfig, measurements: int, initial=None, first: int = 0):
+    """Yield the covariance of a filter after each measurement, every sensing.period.
+
+    The filter starts at sample 0 with ``initial`` (None: initial_std) and measures from
+    sample ``first`` on; the covariance depends on when it measured, not on the values.
+    """
+    estimator = StateEstimator(config, start_covariance=initial)
+    step = round(config.sensing.period / config.timing.t_0)
+    for n in range(measurements):
+        estimator.measure(Measurement(first + n * step, 0.0, 0.0))   # values do not matter
+        yield estimator.covariance
+
+
+def covariance_after(config: CraneConfig, initial, first: int, at: int) -> np.ndarray:
+    """Return the covariance at sample ``at`` of a filter started at sample 0 with ``initial``.
+
+    It measured every sensing.period from sample ``first`` to ``at`` (a whole number of
+    periods after it), none lost: what a recorded estimator's covariance was where its bag
+    began, if it started ``first`` before its first measurement.
+    """
+    step = round(config.sensing.period / config.timing.t_0)
+    if not 0 <= first <= at or (at - first) % step:
+        raise ValueError(f'the first measurement (sample {first}) must be a whole number of '
+                         f'sensing periods ({step} samples) at or before sample {at}')
+    *_, covariance = _covariances(config, (at - first) // step + 1, initial, first)
+    return covariance
+
+
+def identify_filter_start(config: CraneConfig, state, start: int, commands, measurements,
+                          estimates, delay_samples: int, max_age: int):
+    """Return (initial covariance, first measurement, difference) of a recorded filter.
+
+    The filter's state at ``start`` is known (its estimate there), its covariance is not: it
+    depends on the covariance it started with at sample 0 (``initial_std`` or ``steady``)
+    and its first measurement. Each candidate, the first measurement up to ``max_age``
+    measurements before ``start``, runs a filter from ``state`` through ``commands``
+    ((sample, accel)) and ``measurements``; the one whose estimates (at each arrival) come
+    closest to the recorded ``estimates`` (sample -> [p, v, theta, omega]) is returned, with
+    its largest difference (0: the recorded filter reproduced to the last bit).
+    """
+    step = round(config.sensing.period / config.timing.t_0)
+    bases = {'initial_std': None, 'steady': steady_covariance(config)}
+    best = None
+    for name, initial in bases.items():
+        for first in range(start, max(start - max_age * step, start % step) - 1, -step):
+            estimator = StateEstimator(config, state, start,
+                                       covariance_after(config, initial, first, start))
+            for sample, accel in commands:
+                estimator.command(sample, accel)
+            difference = 0.0
+            for measurement in measurements:
+                estimator.measure(measurement)
+                arrival = measurement.sample + delay_samples
+                difference = max(difference, float(np.max(np.abs(
+                    estimator.estimate(arrival) - np.asarray(estimates[arrival])))))
+            if best is None or difference < best[2]:
+                best = (name, first, difference)
+    return best
+
+
+def measured_state(config: CraneConfig, estimate, delay_samples: int) -> np.ndarray:
+    """Return the filter's state at a measurement's sample from its estimate at the arrival.
+
+    An estimate is the filter's state predicted ``delay_samples`` on, by (14); this inverts
+    that prediction with the crane at rest in between (no acceleration commanded), as it is
+    before a move. Exact for no delay, to rounding otherwise.
+    """
+    g, _ = CommandedAccelerations(config.timing.t_0, config.plant).model(delay_samples)
+    return np.linalg.solve(g, np.asarray(estimate, dtype=float))

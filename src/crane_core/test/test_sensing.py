@@ -6,7 +6,9 @@ import pytest
 from crane_core.controller import CosineProfile
 from crane_core.metrics import compute_metrics
 from crane_core.registry import make_controller
-from crane_core.sensing import Measurement, SensorModel, StateEstimator
+from crane_core.sensing import (covariance_after, identify_filter_start, measured_state,
+                                Measurement, SensorModel, StateEstimator,
+                                steady_covariance)
 from crane_core.simulation import simulate
 
 
@@ -97,3 +99,60 @@ def test_noisy_sensing_keeps_the_mpc_on_target(load):
     assert noisy_run['terminal_met']
     assert noisy_run['objective'] != ideal['objective']
     assert noisy_run['objective'] == pytest.approx(ideal['objective'], rel=0.02)
+
+
+def test_the_steady_covariance_is_a_fixed_point_a_long_running_filter_reaches(load):
+    config = noisy(load)
+    steady = steady_covariance(config)
+    step = round(config.sensing.period / config.timing.t_0)
+    started = StateEstimator(config, (0.1, 0.0, 0.0, 0.0), 1000, steady)
+    started.measure(Measurement(1000 + step, 0.1, 0.0))          # one predict and update
+    scale = np.max(np.abs(steady))
+    assert np.max(np.abs(started.covariance - steady)) < 1e-12 * scale
+    fresh = StateEstimator(config)                                # from initial_std
+    assert np.max(np.abs(fresh.covariance - steady)) > scale
+    for n in range(200 * 30):                                     # 30 s of measurements
+        fresh.measure(Measurement(n * step, 0.0, 0.0))
+    assert np.max(np.abs(fresh.covariance - steady)) < 1e-8 * scale
+
+
+def test_the_state_at_a_measurement_is_recovered_from_its_delayed_estimate(load):
+    config = noisy(load, 'sensing.delay=0.02')
+    estimator = StateEstimator(config, (0.1, 0.02, 0.01, -0.03), 400)
+    delay = round(config.sensing.delay / config.timing.t_0)
+    at_arrival = estimator.estimate(400 + delay)
+    assert np.max(np.abs(at_arrival - (0.1, 0.02, 0.01, -0.03))) > 1e-4      # it moved on
+    np.testing.assert_allclose(measured_state(config, at_arrival, delay),
+                               (0.1, 0.02, 0.01, -0.03), rtol=0, atol=1e-15)
+
+
+def test_a_recorded_filters_start_is_identified_from_its_estimates(load):
+    # a filter started at sample 0 (initial_std) takes its first measurement at sample 300;
+    # a "bag" holds it only from sample 600 on: its state there and its estimates after
+    config = noisy(load)
+    step = round(config.sensing.period / config.timing.t_0)
+    rng = np.random.default_rng(3)
+    recorded = StateEstimator(config)
+    commands = [(600 + 200 * k, 0.1 * (-1) ** k) for k in range(3)]
+    for sample, accel in commands:
+        recorded.command(sample, accel)
+    measurements = [Measurement(n, *rng.normal(0.0, 1e-3, 2)) for n in range(300, 1000, step)]
+    estimates, state = {}, None
+    for measurement in measurements:
+        recorded.measure(measurement)
+        estimates[measurement.sample] = recorded.estimate(measurement.sample)
+        if measurement.sample == 600:
+            state = estimates[600]
+    np.testing.assert_array_equal(covariance_after(config, None, 300, 990),
+                                  recorded.covariance)
+    later = [m for m in measurements if m.sample > 600][:20]
+    assert identify_filter_start(config, state, 600, commands, later, estimates, 0,
+                                 100) == ('initial_std', 300, 0.0)
+    # a filter taken to be steady there is not the recorded one: its estimates differ
+    steady = StateEstimator(config, state, 600, steady_covariance(config))
+    for sample, accel in commands:
+        steady.command(sample, accel)
+    steady.measure(later[0])
+    assert np.max(np.abs(steady.estimate(later[0].sample) - estimates[later[0].sample])) > 1e-6
+    with pytest.raises(ValueError, match='whole number of sensing periods'):
+        covariance_after(config, None, 305, 990)

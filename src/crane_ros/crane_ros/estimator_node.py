@@ -15,6 +15,11 @@ With ``wait_for_commands`` (lockstep runs) a measurement is held until the comma
 interval it closes has arrived, so that the filter always predicts with the right input, and
 the measurements are subscribed reliably, so that a run on a busy machine is the same run;
 otherwise with sensor-data QoS (best effort, REP 2003), as a real crane's would be.
+
+``initial_state``, ``initial_sample``, ``initial_covariance`` and ``initial_measured_from``
+start the filter where another one was (the re-run of a recording takes over the recorded
+filter's state and covariance); by default it starts at rest at p = 0 at sample 0 with the
+configuration's initial_std.
 """
 
 from collections import deque
@@ -24,7 +29,9 @@ from geometry_msgs.msg import AccelStamped
 from sensor_msgs.msg import JointState
 
 from crane_core.command_limits import acceleration_in_limits
-from crane_core.sensing import Measurement, StateEstimator
+from crane_core.config import ConfigError
+from crane_core.sensing import (covariance_after, Measurement, StateEstimator,
+                                steady_covariance)
 from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 measured_positions, MEASUREMENT_QOS, RELIABLE_QOS,
                                 SampleClock)
@@ -46,7 +53,7 @@ class EstimatorNode(CraneNode):
         self.delay_samples = round(delay / t_0)
         self.samples_per_command = round(command_period / t_0)
         self.on_sim_time = self.get_parameter('use_sim_time').value
-        self.filter = StateEstimator(self.config) if self.on_sim_time else None
+        self.filter = self._start_filter()
         self.parameters = MeasuredParameters(self.config)
         self.latest_command = -1
         self.last_sample = -1
@@ -58,6 +65,28 @@ class EstimatorNode(CraneNode):
             JointState, 'measurements', self._on_measurement,
             EVERY_MEASUREMENT_QOS if self.wait_for_commands else MEASUREMENT_QOS)
         self.create_subscription(AccelStamped, 'cmd/accel', self._on_command, RELIABLE_QOS)
+
+    def _start_filter(self) -> StateEstimator | None:
+        """Return the filter as the initial_* parameters start it (a re-run's), on sim time.
+
+        On the host clock (hardware mode) there is none until the first reading starts it.
+        """
+        state = declare(self, 'initial_state', [0.0, 0.0, 0.0, 0.0])
+        sample = declare(self, 'initial_sample', 0)
+        named = declare(self, 'initial_covariance', 'initial_std')
+        measured_from = declare(self, 'initial_measured_from', -1)
+        if not self.on_sim_time:
+            return None
+        if len(state) != 4:
+            raise ConfigError('--ros-args', 'initial_state',
+                              f'must hold 4 numbers (p, v, theta, omega), got {state!r}')
+        covariance = steady_covariance(self.config) if named == 'steady' else None
+        if measured_from >= 0:
+            try:
+                covariance = covariance_after(self.config, covariance, measured_from, sample)
+            except ValueError as error:
+                raise ConfigError('--ros-args', 'initial_measured_from', str(error)) from None
+        return StateEstimator(self.config, state, sample, covariance)
 
     def _on_command(self, message: AccelStamped) -> None:
         if self.filter is None:
