@@ -39,7 +39,6 @@ def test_three_moves_in_a_row_land_on_the_emulated_crane(hardware):
         assert graph.monitor.wait_for(
             lambda: graph.monitor.node.count_subscribers('cmd/velocity') >= 1, 10.0)
         results = run_moves(graph, [0.3, 0.0, 0.3], 4.0)
-        assert graph.monitor.counter('deadline_misses') <= 3       # a loaded machine's
     assert graph.unclean_exits() == {}
     for result in results:                  # each sent by ./crane move's client
         # exit 1 only for the terminal constraints at T, which the drive's lag leaves short

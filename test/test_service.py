@@ -270,7 +270,9 @@ def test_hardware_mode_as_a_user_runs_it_the_drive_emulator_up_and_moves(
             if move.poll() is None:
                 move.kill()
                 move.wait(STOP_WAIT_S)
-        assert during.returncode == 0 and 'crane_drive up' in during.stdout, during
+        # the drive's measurements reach the estimator (its node name may be discovered later)
+        assert during.returncode == 0 and 'the drive -> crane_estimator: connected' in \
+            during.stdout, during
         assert move.returncode == 0 and 'crane: done' in moved[0], moved
         assert watch_ground_truth(domain_id, lambda state: abs(state[0] - target) <= 0.005
                                   and abs(state[1]) <= tolerance, 10.0), moved
