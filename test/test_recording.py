@@ -5,6 +5,7 @@ import json
 import os
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped
 from mcap.reader import make_reader
 import pytest
@@ -94,7 +95,7 @@ def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_mov
     assert same.compared > 0 and same.within(1e-9)
 
 
-def test_a_realtime_bag_reruns_from_its_first_estimate_and_an_altered_command_is_reported(
+def test_a_realtime_bag_reruns_to_the_same_commands_and_an_altered_one_is_reported(
         graph, short_move, tmp_path, capsys):
     # the recorded estimator as a long-running one's: its covariance converged (steady)
     nodes_yaml = with_recorder_parameters(tmp_path, 'crane_estimator',
@@ -109,30 +110,50 @@ def test_a_realtime_bag_reruns_from_its_first_estimate_and_an_altered_command_is
     same = rerun(Bag(bag), None, [], tmp_path / 'rerun')
     assert same.mode == 'realtime' and not same.missing and same.compared >= 30
     # the fresh estimator, fed the recorded commands from the recorded filter's state and
-    # covariance (its age fitted), reproduces the recorded estimates; every command passes
+    # covariance (its age fitted), reproduces the recorded estimates, and the fresh
+    # controller, fed the estimate each recorded command came from, the commands
     assert same.filter_start[0] == 'steady' and same.estimate_difference <= 1e-12
-    # (every command within TOLERANCE is not yet so: where the recorded controller, after a
-    # long solve, took a later estimate than the first of its instant; README, replay row)
-    # a copy with one command changed by 0.1 m/s^2, one the re-run had matched: that
-    # instant is reported beyond the tolerance, exit 1
+    assert same.within(TOLERANCE), same.outside(TOLERANCE)
+    # a copy with one command's estimate said to be the next one, and a later command
+    # changed by 0.1 m/s^2: both instants are reported beyond the tolerance, exit 1
     clock = SampleClock(config.timing.t_0)
-    matched = [p for p in same.pairs if p.topic == 'cmd/accel' and p.difference < 1e-3]
-    assert matched
-    chosen = matched[len(matched) // 2]
+    recorded = {p.sample: p.recorded for p in same.pairs if p.topic == 'cmd/accel'}
+    moving = sorted(recorded)
+    later = next(s for s in moving[len(moving) // 3:]       # not saturated: it can differ
+                 if abs(recorded[s]) < 0.9 * config.limits.a_max)
+    changed = moving[-len(moving) // 4]
+    assert later < changed          # whose estimates then differ: later ones all would
+    computed_from = {}
+    for message in Bag(bag).messages(['/diagnostics']):
+        for status in deserialize_message(message.data, DiagnosticArray).status:
+            values = {value.key: value.value for value in status.values}
+            if 'estimate_sample' in values:
+                computed_from[int(values['instant'])] = int(values['estimate_sample'])
+    next_estimate = computed_from[later] + round(config.sensing.period / config.timing.t_0)
 
     def altered(message):
-        if not message.topic.endswith('cmd/accel'):
-            return message.data
-        command = deserialize_message(message.data, AccelStamped)
-        if clock.sample(command.header.stamp) == chosen.sample:
-            command.accel.linear.x += 0.1
-        return serialize_message(command)
+        if message.topic.endswith('cmd/accel'):
+            command = deserialize_message(message.data, AccelStamped)
+            if clock.sample(command.header.stamp) == changed:
+                command.accel.linear.x += 0.1
+            return serialize_message(command)
+        if message.topic == '/diagnostics':
+            array = deserialize_message(message.data, DiagnosticArray)
+            for status in array.status:
+                values = {value.key: value for value in status.values}
+                if 'instant' in values and values['instant'].value == str(later):
+                    values['estimate_sample'].value = str(next_estimate)
+            return serialize_message(array)
+        return message.data
     copy = edited_copy(Bag(bag), tmp_path / 'altered', altered)
     assert cli.main(['replay', str(copy), '--rerun', '--out', str(tmp_path / 'rerun2')]) == 1
-    rows = [line.split() for line in capsys.readouterr().out.splitlines()]
-    row = next(r for r in rows if r[:2] == ['cmd/accel', f'{chosen.sample * clock.t_0:.4f}'])
-    assert float(row[2]) == pytest.approx(chosen.recorded + 0.1, abs=1e-5) and row[-1] == '*'
+    rows = {(r[0], r[1]): r for r in (line.split() for line in capsys.readouterr().out
+                                      .splitlines()) if r and r[0] == 'cmd/accel'}
+    row = rows['cmd/accel', f'{changed * clock.t_0:.4f}']
+    assert float(row[2]) == pytest.approx(recorded[changed] + 0.1, abs=1e-5) and row[-1] == '*'
     assert float(row[4]) > TOLERANCE
+    # from the estimate it was fed, not the first of its instant: beyond the tolerance
+    assert rows['cmd/accel', f'{later * clock.t_0:.4f}'][-1] == '*'
 
 
 def recorded_topics(bag: Path) -> set[str]:

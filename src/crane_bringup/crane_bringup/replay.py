@@ -5,10 +5,11 @@ times, scaled by ``rate``) and a QoS chosen from what their publishers offered, 
 ``ros2 bag play`` does; optionally ``/clock`` from the bag's time instead of the recorded one.
 
 ``rerun``: the bag's measurements and accepted goal go into a fresh estimator and controller (in
-lockstep, as recorded), and their commands are compared with the recorded ones: a regression
-test of a controller change against a recorded run.
+the recorded mode, lockstep or realtime), and their commands are compared with the recorded
+ones: a regression test of a controller change against a recorded run.
 """
 
+from bisect import bisect_left
 from dataclasses import dataclass
 import math
 import os
@@ -16,7 +17,7 @@ from pathlib import Path
 import time as wall
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
@@ -49,6 +50,9 @@ RERUN_NODES = ('estimator_node', 'controller_node')
 RERUN_ESTIMATE_TIMEOUT_S = 10.0
 # realtime: the fresh estimator's input, the recorded commands (its cmd/accel remapped here)
 RECORDED_COMMANDS = 'rerun/recorded/cmd/accel'
+# realtime: the fresh controller's input, the estimates the driver forwards (its estimate
+# remapped here)
+FORWARDED_ESTIMATES = 'rerun/estimate'
 
 
 @dataclass
@@ -172,11 +176,8 @@ COMMAND_TOPICS = {
 PACING = ('cmd/accel', 'cmd/force')    # every controller sends these: the feed waits on them
 # the largest cmd/accel difference that passes [m/s^2]: the same inputs give the same
 # commands. Lockstep, and realtime too: the fresh estimator takes the recorded commands from
-# the recorded filter's state and covariance, and its estimates are the recorded ones (0 on
-# seven bags), and so are the commands the fresh controller decides on the estimate the
-# recorded one did (0 on four of them). Where they differ it decided on another: its
-# realtime estimate subscription keeps the newest only, so after a long solve it takes a
-# later one (6.5e-3 m/s^2 in one bag: 70 ms later), which the feed does not yet reproduce
+# the recorded filter's state and covariance, so its estimates are the recorded ones, and
+# the fresh controller takes, of those, the one each recorded command was computed from
 TOLERANCE = 1e-9
 
 
@@ -298,6 +299,10 @@ class Recorded:
     commands: dict[str, dict[int, float]]        # topic suffix -> instant -> value
     estimated: dict[int, tuple]                  # sample -> recorded estimate (p, v, ...)
     accel_messages: list[BagMessage]             # cmd/accel as recorded, in log order
+    # realtime: instant -> the sample of the estimate its command was computed from (the
+    # controller's /diagnostics, estimate_sample; empty in a bag recorded without it)
+    computed_from: dict[int, int]
+    estimate_data: dict[int, bytes]              # sample -> the recorded estimate, raw
 
 
 def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
@@ -305,9 +310,11 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
 
     The estimate a realtime move was decided on is the latest one recorded before its
     acceptance on goal/status (the controller decides on its latest estimate), unless the
-    move's first plan says which (``RerunDriver.decided_on``).
+    move's first plan says which (``RerunDriver.decided_on``). The estimate each command was
+    computed from is on /diagnostics (the controller's ``instant`` and ``estimate_sample``).
     """
-    suffixes = ('measurements', 'estimate', 'goal/status', 'plan', *COMMAND_TOPICS)
+    suffixes = ('measurements', 'estimate', 'goal/status', 'plan', 'diagnostics',
+                *COMMAND_TOPICS)
     names = {}
     for suffix in suffixes:
         name = next((t.name for t in bag.topics if t.name.endswith('/' + suffix)), None)
@@ -317,7 +324,7 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
                if suffix not in names.values()]
     if missing:
         raise GraphError(f'{bag.path} has no {", ".join(missing)} topic to re-run from')
-    recorded = Recorded([], [], {}, {}, {}, {}, [])
+    recorded = Recorded([], [], {}, {}, {}, {}, [], {}, {})
     latest_estimate = None
     for message in bag.messages(list(names)):
         suffix = names[message.topic]
@@ -327,6 +334,13 @@ def read_recording(bag: Bag, clock: SampleClock) -> Recorded:
             estimate = read_joint_state(message.data)
             latest_estimate = clock.sample_at(estimate.stamp_ns)
             recorded.estimated[latest_estimate] = estimate.position + estimate.velocity
+            recorded.estimate_data[latest_estimate] = message.data
+        elif suffix == 'diagnostics':
+            for status in deserialize_message(message.data, DiagnosticArray).status:
+                values = {value.key: value.value for value in status.values}
+                if 'instant' in values and 'estimate_sample' in values:
+                    recorded.computed_from.setdefault(int(values['instant']),
+                                                      int(values['estimate_sample']))
         elif suffix == 'goal/status':
             move = accepted_move(deserialize_message(message.data, DiagnosticStatus))
             if move is not None:
@@ -359,16 +373,17 @@ class RerunDriver(SpunNode):
     Lockstep: a measurement goes out once the fresh controller has sent the command of the
     interval it closes, as the estimator would hold it otherwise (``wait_for_commands``).
     Realtime: each measurement goes out once the estimate of the one before is in, and the
-    command a recorded estimate answered (the first at or after its instant less the lead,
-    the realtime controller's rule) before the next: so the fresh nodes take the estimates
-    and commands in the recorded order, whatever the time each takes here. The fresh
-    estimator's input is the recorded cmd/accel (``RECORDED_COMMANDS``), each published
-    before the measurements recorded after it, so that it takes what the recorded one took
-    and the fresh controller's commands do not feed back into the estimates.
+    fresh controller takes its estimates from this driver (``FORWARDED_ESTIMATES``): for
+    each recorded command, the one it was computed from, then the command is waited for; so
+    the fresh nodes take the estimates and commands in the recorded order, whatever the time
+    each takes here. The fresh estimator's input is the recorded cmd/accel
+    (``RECORDED_COMMANDS``), each published before the measurements recorded after it, so
+    that it takes what the recorded one took and the fresh controller's commands do not feed
+    back into the estimates.
     """
 
     def __init__(self, config: CraneConfig, period: float, topics: list[str],
-                 recorded_commands: bool = False):
+                 realtime: bool = False):
         super().__init__('crane_rerun')
         self.clock = SampleClock(config.timing.t_0)
         self.delay_samples = round(config.sensing.delay / config.timing.t_0)
@@ -378,9 +393,12 @@ class RerunDriver(SpunNode):
         self.measurements = self.node.create_publisher(JointState, 'measurements',
                                                        EVERY_MEASUREMENT_QOS)
         self.goals = GoalClient(self, RELIABLE_QOS)
-        self.recorded_commands = (self.node.create_publisher(AccelStamped, RECORDED_COMMANDS,
-                                                             RELIABLE_QOS)
-                                  if recorded_commands else None)
+        self.realtime = realtime
+        if realtime:
+            self.recorded_commands = self.node.create_publisher(AccelStamped,
+                                                                RECORDED_COMMANDS, RELIABLE_QOS)
+            self.forwarded = self.node.create_publisher(JointState, FORWARDED_ESTIMATES,
+                                                        RELIABLE_QOS)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
         for topic in topics:
@@ -388,12 +406,15 @@ class RerunDriver(SpunNode):
             self.node.create_subscription(kind, topic, self._collector(topic, value),
                                           RELIABLE_QOS)
         self.estimates: dict[int, tuple] = {}      # sample -> fresh (p, theta, v, omega)
+        self.estimate_messages: dict[int, JointState | bytes] = {}     # realtime: to forward
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
         self._start()
 
     def _on_estimate(self, message: JointState) -> None:
-        self.estimates[self.clock.sample(message.header.stamp)] = (*message.position,
-                                                                   *message.velocity)
+        sample = self.clock.sample(message.header.stamp)
+        self.estimates[sample] = (*message.position, *message.velocity)
+        if self.realtime:
+            self.estimate_messages[sample] = message
         self._notify()
 
     def _collector(self, topic: str, value):
@@ -408,7 +429,7 @@ class RerunDriver(SpunNode):
         Only the acceptance is waited for: in lockstep the controller may decide the start on
         an estimate still to come, from measurements this driver has yet to feed.
         """
-        start = self.clock.stamp(move.start_sample) if self.recorded_commands else None
+        start = self.clock.stamp(move.start_sample) if self.realtime else None
         if not self.goals.request(move.target, move.duration, GRAPH_TIMEOUT_S, check,
                                   start=start).accepted:
             raise GraphError(f'the fresh controller refused the recorded goal: p_d = '
@@ -422,10 +443,11 @@ class RerunDriver(SpunNode):
         def connected() -> bool:
             return (self.measurements.get_subscription_count() > 0
                     and self.goals.action.server_is_ready()
-                    and self.node.count_subscribers('estimate') >= 2
                     and self.node.count_publishers('cmd/force') > 0
-                    and (self.recorded_commands is None
-                         or self.recorded_commands.get_subscription_count() > 0))
+                    and (self.recorded_commands.get_subscription_count() > 0
+                         and self.forwarded.get_subscription_count() > 0
+                         and self.node.count_publishers('estimate') > 0 if self.realtime
+                         else self.node.count_subscribers('estimate') >= 2))
         if not self.wait_until(connected, GRAPH_TIMEOUT_S, check):
             raise GraphError('the fresh estimator and controller did not connect within '
                              f'{GRAPH_TIMEOUT_S:.0f} s')
@@ -436,18 +458,18 @@ class RerunDriver(SpunNode):
             return None
         return ((arrival - 1) // self.samples_per_command) * self.samples_per_command
 
-    def _wait_repeating(self, done, measurement: BagMessage | None, check, what: str) -> None:
-        """Wait until ``done()``, repeating the latest measurement meanwhile.
+    def _wait_repeating(self, done, repeat, check, what: str) -> None:
+        """Wait until ``done()``, calling ``repeat()`` (sending the latest input) meanwhile.
 
         The plant repeats its sample while it waits, so a subscriber that matched late still
-        gets it: the same here.
+        gets it: the same here. ``repeat`` None: nothing to repeat.
         """
         deadline = wall.monotonic() + GRAPH_TIMEOUT_S
         while not self.wait_until(done, CHECK_S, check):
-            if measurement is None or wall.monotonic() > deadline:
+            if repeat is None or wall.monotonic() > deadline:
                 raise GraphError(f'the fresh nodes sent no {what} within '
                                  f'{GRAPH_TIMEOUT_S:.0f} s')
-            self.measurements.publish(measurement.data)
+            repeat()
 
     def _publish(self, message: BagMessage, sample: int) -> None:
         self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
@@ -468,8 +490,9 @@ class RerunDriver(SpunNode):
                 self.send_goal(moves.pop(0), check)     # it waits for its instant's estimate
             needed = self.needed_command(sample)
             if needed is not None:
-                self._wait_repeating(lambda: self.answered(needed), latest_sent, check,
-                                     f'command for sample {needed}')
+                self._wait_repeating(lambda: self.answered(needed), latest_sent and (
+                    lambda: self.measurements.publish(latest_sent.data)), check,
+                    f'command for sample {needed}')
             self._publish(message, sample)
             last, latest_sent = sample, message
         return last
@@ -493,22 +516,44 @@ class RerunDriver(SpunNode):
         latest = min(recorded.decided_on[move.start_sample], move.start_sample - self.lead)
         return max(sample for sample in recorded.estimated if sample <= latest)
 
-    def feed_realtime(self, measurements, recorded: Recorded, instants: list[int],
-                      check) -> int:
-        """Feed a realtime recording in its recorded order; return the last sample fed.
+    def command_sources(self, recorded: Recorded, instants: list[int]) -> dict[int, int]:
+        """Return, for each recorded command instant, the sample of the estimate it came from.
 
-        Each move's goal goes out once the estimate it was decided on is in; each recorded
-        command instant is waited for once an estimate at or after it less the lead is in.
-        The recorded commands received before a measurement go to the fresh estimator
-        before it. A command is stamped for its instant and sent the lead before it (20
-        measurements), so it is in long before a measurement that needs it (waiting for an
-        acknowledgement costs Fast DDS's heartbeat period, 3 s, a command).
+        As the bag's /diagnostics says (``Recorded.computed_from``); in a bag recorded
+        without it, a move's first command from the estimate the move was decided on
+        (``decided_on``), every other from the first recorded estimate at or after its
+        instant less the lead (the realtime controller's rule, which its newest-only estimate
+        subscription breaks after a long solve). Instants with no such estimate are left out.
         """
-        pending = sorted(instants)
-        # a move decided on the bag's first estimate, where the fresh filter starts (it
-        # publishes none there), goes after its first: the nearest the feed has
-        first = measurements[0][1] + self.delay_samples if measurements else 0
-        goals = {max(self.decided_on(recorded, move), first): move for move in recorded.moves}
+        starts = {move.start_sample: move for move in recorded.moves}
+        estimated = sorted(recorded.estimated)
+        sources = {}
+        for instant in instants:
+            if instant in recorded.computed_from:
+                sources[instant] = recorded.computed_from[instant]
+            elif instant in starts:
+                sources[instant] = self.decided_on(recorded, starts[instant])
+            elif bisect_left(estimated, instant - self.lead) < len(estimated):
+                sources[instant] = estimated[bisect_left(estimated, instant - self.lead)]
+        return sources
+
+    def feed_realtime(self, measurements, recorded: Recorded, start: int,
+                      sources: dict[int, int], check) -> None:
+        """Feed a realtime recording from the fresh filter's ``start``, in its recorded order.
+
+        Each measurement goes out once the fresh estimate of the one before is in (the
+        recorded commands received before it go to the fresh estimator first). Once the
+        fresh estimate a recorded command came from (``sources``) is in, it is forwarded to
+        the fresh controller, in the order of the commands, then a move starting at that
+        instant is sent as its goal, and the command is waited for. The estimate where the
+        fresh filter starts (it publishes none there) is forwarded as recorded.
+        """
+        goals = {move.start_sample: move for move in recorded.moves}
+        pending = sorted(sources.items())
+        first = start + self.delay_samples
+        self.estimate_messages[first] = recorded.estimate_data[first]
+        self.clock_publisher.publish(Clock(clock=self.clock.stamp(start)))
+        pending = self._forward_due(pending, first, goals, check)
         inputs = list(recorded.accel_messages)
         last = None
         for message, sample in measurements:
@@ -518,21 +563,30 @@ class RerunDriver(SpunNode):
             while inputs and inputs[0].log_time_ns < message.log_time_ns:
                 self.recorded_commands.publish(inputs.pop(0).data)
             self._publish(message, sample)
-            self._wait_repeating(lambda: arrival in self.estimates, message, check,
+            self._wait_repeating(lambda: arrival in self.estimates,
+                                 lambda: self.measurements.publish(message.data), check,
                                  f'estimate for sample {arrival}')
             last = sample
-            move = goals.get(arrival)
-            if move is not None:
+            pending = self._forward_due(pending, arrival, goals, check)
+
+    def _forward_due(self, pending: list[tuple[int, int]], arrival: int,
+                     goals: dict[int, AcceptedMove], check) -> list[tuple[int, int]]:
+        """Forward the estimates of the pending (instant, source) up to ``arrival``, in turn.
+
+        Each command is waited for before the next estimate goes (repeating its estimate
+        meanwhile: the controller ignores one it already answered); return what is left.
+        """
+        while pending and pending[0][1] <= arrival:
+            (instant, source), pending = pending[0], pending[1:]
+            estimate = self.estimate_messages[source]
+            self.forwarded.publish(estimate)
+            move = goals.pop(instant, None)
+            if move is not None:                # decided on the controller's latest estimate
                 self.send_goal(move, check)
-                self._wait_repeating(lambda: self.answered(move.start_sample), message, check,
-                                     f'first command of the move at sample {move.start_sample}')
-            while pending and (arrival >= pending[0] - self.lead
-                               or move is not None and pending[0] <= move.start_sample):
-                instant = pending[0]
-                self._wait_repeating(lambda: self.answered(instant), message, check,
-                                     f'command for sample {instant}')
-                pending = [later for later in pending if not self.answered(later)]
-        return last
+            self._wait_repeating(lambda: self.answered(instant),
+                                 lambda: self.forwarded.publish(estimate), check,
+                                 f'command for sample {instant}')
+        return pending
 
 
 def recorded_move_end(moves: list[AcceptedMove], config: CraneConfig) -> float:
@@ -554,13 +608,17 @@ IDENTIFY_MAX_AGE = 400       # measurements (2 s at 200 Hz); an older filter's i
 def realtime_start(recorded: Recorded, config: CraneConfig) -> tuple[int, np.ndarray]:
     """Return the sample and state [p, v, theta, omega] of the recorded filter at its start.
 
-    That is the measurement of the bag's first estimate: the fresh filter starts there, from
-    that state (a realtime estimator ran before the recorder subscribed).
+    That is the measurement of the bag's first estimate, or of its last before the bag's
+    first measurement: the fresh filter starts there, from that state (a realtime estimator
+    ran before the recorder subscribed, which may have taken the estimates first).
     """
-    if not recorded.estimated:
-        raise GraphError('the bag holds no estimate: a realtime re-run starts from the first')
+    if not recorded.estimated or not recorded.measurements:
+        raise GraphError('the bag holds no estimate or no measurement: a realtime re-run '
+                         'starts from an estimate and takes the measurements after it')
     delay_samples = round(config.sensing.delay / config.timing.t_0)
-    arrival = min(recorded.estimated)
+    first_measured = min(sample for _, sample in recorded.measurements) + delay_samples
+    arrival = max([s for s in recorded.estimated if s < first_measured],
+                  default=min(recorded.estimated))
     return (arrival - delay_samples,
             measured_state(config, as_state(recorded.estimated[arrival]), delay_samples))
 
@@ -595,15 +653,16 @@ def realtime_feed(recorded: Recorded, start: int,
                   delay_samples: int) -> tuple[list[tuple[BagMessage, int]], int | None]:
     """Return the measurements a realtime estimator took after ``start``; where the bag lost one.
 
-    A realtime estimator takes its measurements best effort: one with no recorded estimate
-    (at its arrival) never reached it, and is left out, as it was. From a recorded estimate
-    without its measurement on, the bag cannot say what the estimator took: the re-run stops
-    there.
+    A realtime estimator takes its measurements best effort: one with no estimate at its
+    arrival (recorded, or one a recorded command came from) never reached it, and is left
+    out, as it was. From such an estimate without its measurement on, the bag cannot say what
+    the estimator took: the re-run stops there.
     """
+    taken = set(recorded.estimated) | set(recorded.computed_from.values())
     fed = [(message, sample) for message, sample in recorded.measurements
-           if sample > start and sample + delay_samples in recorded.estimated]
+           if sample > start and sample + delay_samples in taken]
     measured = {sample + delay_samples for _, sample in recorded.measurements}
-    lost = sorted(arrival for arrival in recorded.estimated
+    lost = sorted(arrival for arrival in taken
                   if arrival > start + delay_samples and arrival not in measured)
     lost_from = lost[0] - delay_samples if lost else None
     return [(m, s) for m, s in fed if lost_from is None or s < lost_from], lost_from
@@ -658,28 +717,33 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
                                 'initial_sample': start, 'initial_covariance': covariance,
                                 'initial_measured_from': measured_from}}))
     os.environ.update(ros_environment(domain.domain_id))
-    # realtime: the fresh estimator takes the recorded commands, as the recorded one did
-    remaps = {'estimator_node': {'cmd/accel': RECORDED_COMMANDS}} if mode == 'realtime' else {}
+    # realtime: the fresh estimator takes the recorded commands, and the fresh controller the
+    # estimates the recorded one took, as the recorded nodes did
+    remaps = {'estimator_node': {'cmd/accel': RECORDED_COMMANDS},
+              'controller_node': {'estimate': FORWARDED_ESTIMATES}} if mode == 'realtime' else {}
     processes = Processes(options, params, ros_environment(domain.domain_id), RERUN_NODES,
                           remaps)
     driver = RerunDriver(config, make_controller(options.controller, config).period,
-                         list(recorded.commands), recorded_commands=mode == 'realtime')
+                         list(recorded.commands), realtime=mode == 'realtime')
     check = processes.check_alive
     instants = set(recorded.commands['cmd/accel'])
+    moving = sorted(s for s in instants if s < move_end)
     try:
         driver.wait_connected(check)
         if mode == 'lockstep':
             last_fed = driver.feed_lockstep(feed, recorded.moves, check)
+            # a command whose estimate needs measurements after the bag's last one (the
+            # sensor stopped first) cannot be re-run: left out, and said so
+            reproducible = {s for s in moving if s - driver.delay_samples <= last_fed}
         else:
-            last_fed = driver.feed_realtime(feed, recorded, [
-                s for s in instants if s < move_end], check)
-        # a command whose estimate needs measurements after the bag's last one (the sensor
-        # stopped first) cannot be re-run: left out, and said so (in realtime the estimate a
-        # command comes from is the lead before its instant)
-        ahead = driver.lead if mode == 'realtime' else 0
-        reproducible = {s for s in instants
-                        if all(s in recorded.commands[topic] for topic in PACING)
-                        and s - ahead - driver.delay_samples <= last_fed and s < move_end}
+            # realtime: one whose estimate the fresh estimator cannot give
+            given = {s + driver.delay_samples for s in [start, *(s for _, s in feed)]}
+            sources = {instant: source for instant, source
+                       in driver.command_sources(recorded, moving).items() if source in given}
+            driver.feed_realtime(feed, recorded, start, sources, check)
+            reproducible = set(sources)
+        reproducible = {s for s in reproducible
+                        if all(s in recorded.commands[topic] for topic in PACING)}
         last = max(reproducible, default=-1)
         driver.wait_until(lambda: driver.answered(last), GRAPH_TIMEOUT_S, check)
     finally:

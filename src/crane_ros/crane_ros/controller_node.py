@@ -9,7 +9,9 @@ velocity-mode drives: twist.linear.x the speed reference for the END of the comm
 interval, ``SpeedReference``) every controller period, ``plan`` (JointTrajectory, the MPC's
 predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepted with the
 move's start, target, duration and alpha; ERROR rejected with the reason; ``hardware_id`` the
-goal's UUID) and health on ``/diagnostics``.
+goal's UUID) and health on ``/diagnostics``: with each command, its ``instant`` and the
+``estimate_sample`` it was computed from (plant samples), so that a bag says which estimate
+each command came from (a realtime re-run feeds that one).
 
 A goal the controller cannot do within the limits, or one during a move, is rejected with the
 reason on ``goal/status`` (``start_controller`` on the latest estimate) and the crane stays
@@ -437,7 +439,7 @@ class ControllerNode(CraneNode):
                                    f'sent at sample {sent}', throttle_duration_sec=5.0)
         self.next_instant = instant + self.move.samples_per_command
         self._publish_plan(stamp)
-        softened = self._publish_step_health(stamp)
+        softened = self._publish_step_health(stamp, instant)
         if self.goal is not None and self.goal.metrics is not None:
             self.goal.metrics.command(instant, command.force)
             self.goal.feedback(observed_at, self.move.time(observed_at), state,
@@ -552,8 +554,12 @@ class ControllerNode(CraneNode):
             message.points.append(point)
         self.plan_publisher.publish(message)
 
-    def _publish_step_health(self, stamp) -> bool:
-        """Publish the period's health on /diagnostics; return whether it was softened."""
+    def _publish_step_health(self, stamp, instant: int) -> bool:
+        """Publish the period's health on /diagnostics; return whether it was softened.
+
+        With the command's instant and the sample of the estimate it came from (the latest:
+        every command is computed from it), which a realtime re-run feeds again.
+        """
         reports = self.move.controller.reports
         report = reports[-1] if reports and self.move.stopping is None else None
         if report is not None and report.softened:
@@ -571,7 +577,8 @@ class ControllerNode(CraneNode):
                   'deadline_misses': self.deadline_misses,
                   'dropped_inputs': self.dropped_inputs,
                   'rejected_goals': self.rejected_goals,
-                  'latency_ms': f'{self.latency_ms:.4f}'}
+                  'latency_ms': f'{self.latency_ms:.4f}',
+                  'instant': instant, 'estimate_sample': self.estimate[0]}
         if report is not None:
             values.update(solver_status=report.status, iterations=report.iterations,
                           solve_time_ms=f'{1e3 * report.solve_time_s:.4f}')
