@@ -408,7 +408,18 @@ class RerunDriver(SpunNode):
         self.estimates: dict[int, tuple] = {}      # sample -> fresh (p, theta, v, omega)
         self.estimate_messages: dict[int, JointState | bytes] = {}     # realtime: to forward
         self.node.create_subscription(JointState, 'estimate', self._on_estimate, RELIABLE_QOS)
+        self.controller_estimate = -1    # the latest estimate_sample the fresh controller said
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      RELIABLE_QOS)
         self._start()
+
+    def _on_diagnostics(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            if status.name == 'crane_controller':
+                values = {value.key: value.value for value in status.values}
+                if 'estimate_sample' in values:
+                    self.controller_estimate = int(values['estimate_sample'])
+                    self._notify()
 
     def _on_estimate(self, message: JointState) -> None:
         sample = self.clock.sample(message.header.stamp)
@@ -516,25 +527,35 @@ class RerunDriver(SpunNode):
         latest = min(recorded.decided_on[move.start_sample], move.start_sample - self.lead)
         return max(sample for sample in recorded.estimated if sample <= latest)
 
-    def command_sources(self, recorded: Recorded, instants: list[int]) -> dict[int, int]:
+    def command_sources(self, recorded: Recorded, instants: list[int],
+                        given: set[int]) -> dict[int, int]:
         """Return, for each recorded command instant, the sample of the estimate it came from.
 
         As the bag's /diagnostics says (``Recorded.computed_from``); in a bag recorded
         without it, a move's first command from the estimate the move was decided on
         (``decided_on``), every other from the first recorded estimate at or after its
         instant less the lead (the realtime controller's rule, which its newest-only estimate
-        subscription breaks after a long solve). Instants with no such estimate are left out.
+        subscription breaks after a long solve). Only estimates the re-run ``given`` has: a
+        move decided before the first of them goes on that one, the nearest it has; other
+        instants are left out.
         """
         starts = {move.start_sample: move for move in recorded.moves}
         estimated = sorted(recorded.estimated)
         sources = {}
         for instant in instants:
+            at = bisect_left(estimated, instant - self.lead)
             if instant in recorded.computed_from:
-                sources[instant] = recorded.computed_from[instant]
+                source = recorded.computed_from[instant]
             elif instant in starts:
-                sources[instant] = self.decided_on(recorded, starts[instant])
-            elif bisect_left(estimated, instant - self.lead) < len(estimated):
-                sources[instant] = estimated[bisect_left(estimated, instant - self.lead)]
+                source = self.decided_on(recorded, starts[instant])
+            elif at < len(estimated):
+                source = estimated[at]
+            else:
+                continue
+            if instant in starts:
+                source = max(source, min(given))
+            if source in given:
+                sources[instant] = source
         return sources
 
     def feed_realtime(self, measurements, recorded: Recorded, start: int,
@@ -545,8 +566,10 @@ class RerunDriver(SpunNode):
         recorded commands received before it go to the fresh estimator first). Once the
         fresh estimate a recorded command came from (``sources``) is in, it is forwarded to
         the fresh controller, in the order of the commands, then a move starting at that
-        instant is sent as its goal, and the command is waited for. The estimate where the
-        fresh filter starts (it publishes none there) is forwarded as recorded.
+        instant is sent as its goal (once the controller's /diagnostics say it has that
+        estimate: it serves a goal before an estimate that came with it), and the command is
+        waited for. The estimate where the fresh filter starts (it publishes none there) is
+        forwarded as recorded.
         """
         goals = {move.start_sample: move for move in recorded.moves}
         pending = sorted(sources.items())
@@ -581,7 +604,12 @@ class RerunDriver(SpunNode):
             estimate = self.estimate_messages[source]
             self.forwarded.publish(estimate)
             move = goals.pop(instant, None)
-            if move is not None:                # decided on the controller's latest estimate
+            if move is not None:
+                # decided on the controller's latest estimate: it must have taken this one
+                # (it would serve a goal that came with it first)
+                self._wait_repeating(lambda: self.controller_estimate == source,
+                                     lambda: self.forwarded.publish(estimate), check,
+                                     f'report of the estimate of sample {source}')
                 self.send_goal(move, check)
             self._wait_repeating(lambda: self.answered(instant),
                                  lambda: self.forwarded.publish(estimate), check,
@@ -737,9 +765,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
             reproducible = {s for s in moving if s - driver.delay_samples <= last_fed}
         else:
             # realtime: one whose estimate the fresh estimator cannot give
-            given = {s + driver.delay_samples for s in [start, *(s for _, s in feed)]}
-            sources = {instant: source for instant, source
-                       in driver.command_sources(recorded, moving).items() if source in given}
+            sources = driver.command_sources(recorded, moving, {
+                s + driver.delay_samples for s in [start, *(s for _, s in feed)]})
             driver.feed_realtime(feed, recorded, start, sources, check)
             reproducible = set(sources)
         reproducible = {s for s in reproducible

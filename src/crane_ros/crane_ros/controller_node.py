@@ -11,7 +11,8 @@ predicted states), ``goal/status`` (diagnostic_msgs/DiagnosticStatus: OK accepte
 move's start, target, duration and alpha; ERROR rejected with the reason; ``hardware_id`` the
 goal's UUID) and health on ``/diagnostics``: with each command, its ``instant`` and the
 ``estimate_sample`` it was computed from (plant samples), so that a bag says which estimate
-each command came from (a realtime re-run feeds that one).
+each command came from (a realtime re-run feeds that one); while no move runs, every second,
+the latest estimate's ``estimate_sample``.
 
 A goal the controller cannot do within the limits, or one during a move, is rejected with the
 reason on ``goal/status`` (``start_controller`` on the latest estimate) and the crane stays
@@ -586,10 +587,15 @@ class ControllerNode(CraneNode):
         return report is not None and report.softened
 
     def _report_health(self) -> None:
-        if self.move is None:
-            self._publish_health(self.clock.stamp(0), DiagnosticStatus.OK, 'idle',
-                                 {'dropped_inputs': self.dropped_inputs,
-                                  'rejected_goals': self.rejected_goals})
+        """Say, while no move runs, the counters and the latest estimate's sample (if any).
+
+        A goal is decided on that estimate: a re-run sends its goal once it is the one due.
+        """
+        if not self._moving():
+            values = {'dropped_inputs': self.dropped_inputs, 'rejected_goals': self.rejected_goals}
+            if self.estimate is not None:
+                values['estimate_sample'] = self.estimate[0]
+            self._publish_health(self.clock.stamp(0), DiagnosticStatus.OK, 'idle', values)
 
     def _publish_health(self, stamp, level: bytes, message: str, values: dict) -> None:
         array = DiagnosticArray()

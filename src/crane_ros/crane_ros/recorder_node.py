@@ -67,9 +67,11 @@ class RecorderNode(Node):
         self.error = ''
         self.metrics_topic = self.resolve_topic_name('move/metrics')
         # topics that flow before a move starts: a move's bag needs their first samples (a
-        # re-run starts from the measurement the goal was decided on), so they count as
+        # re-run starts from the measurement the goal was decided on, and in realtime from
+        # that estimate: lockstep publishes one at command instants only), so they count as
         # unmatched until one has come
-        self.unheard = {self.resolve_topic_name(name) for name in FLOWING} & set(self.topics)
+        flowing = FLOWING if run_info['mode'] == 'lockstep' else (*FLOWING, 'estimate')
+        self.unheard = {self.resolve_topic_name(name) for name in flowing} & set(self.topics)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_QOS)
         self.writer: BagWriter | None = None
         self.waiting_for: list[str] = list(self.topics)
