@@ -127,7 +127,7 @@ def test_a_realtime_bag_reruns_to_the_same_commands_and_an_altered_one_is_report
     for message in Bag(bag).messages(['/diagnostics']):
         for status in deserialize_message(message.data, DiagnosticArray).status:
             values = {value.key: value.value for value in status.values}
-            if 'estimate_sample' in values:
+            if 'instant' in values:
                 computed_from[int(values['instant'])] = int(values['estimate_sample'])
     next_estimate = computed_from[later] + round(config.sensing.period / config.timing.t_0)
 
