@@ -58,6 +58,7 @@ from crane_ros.move_goal import goal_id, GoalRun
 from crane_ros.runtime import (ConfigParameters, CraneNode, declare, main_for,
                                MeasuredParameters, steady_clock)
 
+CANCELLED = 'cancelled by the client'     # a stop a client asked for: no fault
 BRAKE_SETTLE_S = 2.0       # at a stop signal: the braking may take this long beyond v / a_max
 
 
@@ -253,7 +254,7 @@ class ControllerNode(CraneNode):
     def _on_cancel(self, handle) -> CancelResponse:
         """Stop the goal's move (braking within a_max); its result comes once at rest."""
         if self.goal is not None and self.goal.handle is handle and self.waiting is None:
-            self.move.stop('cancelled by the client', self.estimate[1][1])
+            self.move.stop(CANCELLED, self.estimate[1][1])
         return CancelResponse.ACCEPT
 
     def _start_waiting(self, sample: int, state, received: float) -> None:
@@ -590,12 +591,19 @@ class ControllerNode(CraneNode):
         """Say, while no move runs, the counters and the latest estimate's sample (if any).
 
         A goal is decided on that estimate: a re-run sends its goal once it is the one due.
+        A move that was stopped (but by a cancel) stays an ERROR, with its reason, until the
+        next goal.
         """
         if not self._moving():
             values = {'dropped_inputs': self.dropped_inputs, 'rejected_goals': self.rejected_goals}
             if self.estimate is not None:
                 values['estimate_sample'] = self.estimate[0]
-            self._publish_health(self.clock.stamp(0), DiagnosticStatus.OK, 'idle', values)
+            stopped = self.move.stop_reason if self.move is not None else None
+            stopped = None if stopped == CANCELLED else stopped
+            self._publish_health(
+                self.clock.stamp(0), DiagnosticStatus.ERROR if stopped else DiagnosticStatus.OK,
+                f'safe stop: {stopped} (at rest; the next goal clears it)' if stopped else 'idle',
+                values)
 
     def _publish_health(self, stamp, level: bytes, message: str, values: dict) -> None:
         array = DiagnosticArray()
