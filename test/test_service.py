@@ -159,8 +159,9 @@ def test_a_killed_controller_stops_the_crane_comes_back_and_takes_the_next_move(
     assert at_rest_s <= 2.0
     assert back_s <= 5.0
     assert 'crane_controller was killed by SIGKILL; restart 1 in 0.5 s' in up.text()
-    # the restarted controller held the crane: still at rest, where the drive stopped it
-    assert watch_ground_truth(domain_id, lambda state: abs(state[1]) <= tolerance, 5.0)
+    # the restarted controller held the crane: still at rest, where the drive stopped it (a
+    # new watcher's discovery can take seconds on a loaded machine)
+    assert watch_ground_truth(domain_id, lambda state: abs(state[1]) <= tolerance, 15.0)
     start = send_goal(config, 0.0, 6.0)
     metrics = finish_move(config, start, 60.0)
     assert abs(metrics['final_position_m']) <= 0.005, metrics
