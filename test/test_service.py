@@ -148,11 +148,16 @@ def test_a_killed_controller_stops_the_crane_comes_back_and_takes_the_next_move(
     assert wait_complete(domain_id, UP_WAIT_S) is not None, up.text()
     send_goal(config, 0.4, 5.0)
     assert watch_ground_truth(domain_id, lambda state: state[0] >= 0.1, 30.0)  # mid-move
-    os.kill(up.child('crane_controller'), signal.SIGKILL)
-    killed = wall.monotonic()
     tolerance = config.metrics.velocity_tolerance
-    assert watch_ground_truth(domain_id, lambda state: abs(state[1]) <= tolerance, 10.0)
-    at_rest_s = wall.monotonic() - killed
+    watch = Monitor(config)         # the ground truth's own time: no discovery in the figure
+    try:
+        assert watch.wait_for(lambda: watch.latest_sample >= 0, 30.0)
+        os.kill(up.child('crane_controller'), signal.SIGKILL)
+        killed, killed_sample = wall.monotonic(), watch.latest_sample
+        assert watch.wait_for(lambda: abs(watch.latest_state()[1]) <= tolerance, 10.0)
+        at_rest_s = (watch.latest_sample - killed_sample) * config.timing.t_0
+    finally:
+        watch.close()
     assert wait_complete(domain_id, 30.0) is not None
     back_s = wall.monotonic() - killed
     print(f'at rest {at_rest_s:.2f} s and the controller back {back_s:.2f} s after the kill')

@@ -255,7 +255,7 @@ def recorded_config(bag: Bag, overrides: list[str], out: Path) -> tuple[Path, Cr
     return path, config
 
 
-def recorded_controller_settings(bag: Bag) -> dict:
+def recorded_controller_settings(bag: Bag, clock: SampleClock) -> dict:
     """Return what the recorded controller was set to before the first goal (name: value).
 
     From ``/parameter_events``: its declared values and every change, in order, of
@@ -267,15 +267,18 @@ def recorded_controller_settings(bag: Bag) -> dict:
     topics = [t.name for t in bag.topics if t.name.endswith('parameter_events')]
     goal_topics = [t.name for t in bag.topics if t.name.endswith('/goal/status')]
     tunable = {'controller_type', 'alpha', *config_backed('crane_controller')}
-    settings, goal_seen = {}, False
-    for message in bag.messages(topics + goal_topics) if topics else ():
-        if message.topic in goal_topics:
-            goal_seen = goal_seen or accepted_move(
-                deserialize_message(message.data, DiagnosticStatus)) is not None
-            continue
+    starts = [move.start_sample for move in (
+        accepted_move(deserialize_message(m.data, DiagnosticStatus))
+        for m in bag.messages(goal_topics)) if move is not None]
+    # by the events' own stamps (the controller's clock), not the order the recorder took
+    # them in from two topics
+    first_start = min(starts, default=None)
+    settings = {}
+    for message in bag.messages(topics) if topics else ():
         event = deserialize_message(message.data, ParameterEvent)
         if not event.node.endswith('/crane_controller'):
             continue
+        goal_seen = first_start is not None and clock.sample(event.stamp) > first_start
         for parameter in [*event.new_parameters, *event.changed_parameters]:
             if parameter.name not in tunable:
                 continue
@@ -711,7 +714,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     _, recorded_config_only = recorded_config(bag, [], out)
     clock = SampleClock(recorded_config_only.timing.t_0)
     recorded = read_recording(bag, clock)
-    settings = recorded_controller_settings(bag)
+    settings = recorded_controller_settings(bag, clock)
     settings.pop('alpha', None)         # the recorded move's own, below
     recorded_sets = [f'{name}={value}' for name, value in settings.items()
                      if name != 'controller_type']
