@@ -24,6 +24,7 @@ drive:
   a_max: 0.2                # [m/s^2]; the reference ramps no faster, the timeout's stop too
   command_timeout: 0.5      # no command received for this long: ramp to rest at a_max [s]
   command_window: 1.0       # a command stamped further from the host clock is dropped [s]
+                            # (one that came more than command_timeout late is stale, too)
   tick: 0.002               # the node integrates and sends this often (steady clock) [s]
 
 sensors:

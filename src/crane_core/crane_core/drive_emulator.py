@@ -15,7 +15,9 @@ move that lands here is a check of the stack, not of the model against itself.
   ``drive.step`` (1 ms), each step cut at the next event (a command's instant, a ramp's end,
   an acquisition), so that every event happens at its exact instant.
 - No command received for ``command_timeout`` and the drive ramps v_ref to 0 within a_max,
-  then holds: the crane brakes to rest on its own when the controller dies.
+  then holds: the crane brakes to rest on its own when the controller dies (or the link to
+  it is down). A command that arrives more than ``command_timeout`` after its instant is
+  stale and refused: after a link's cut a reliable topic delivers the commands it held back.
 - The sensors sample at ``sensors.period`` (100 Hz) on the host clock's grid, each
   acquisition jittered by up to ``stamp_jitter`` and sent up to ``send_delay`` after it,
   lost (not sent) with probability ``dropout``; the encoder quantizes, the swing sensor is
@@ -235,6 +237,8 @@ class DriveEmulator:
         self.braking = False                        # the command timeout's stop
         self.timeouts = 0
         self.dropouts = 0
+        self.stale_commands = 0                     # refused: older than the command timeout
+        self.latest_applied_late_ns = 0             # the most an applied one came late [ns]
 
     def _schedule(self, nominal_ns: int) -> tuple[int, tuple[int, bool, float]]:
         """Draw an acquisition's instant, send delay, loss and noise (always all four)."""
@@ -253,6 +257,14 @@ class DriveEmulator:
         if abs(stamp_ns - received_ns) > self._window_ns:
             return (f'stamped {(stamp_ns - received_ns) / NS:+.3f} s from the host clock, '
                     f'beyond drive.command_window = {drive.command_window} s')
+        late_ns = received_ns - stamp_ns
+        if late_ns > self._timeout_ns:
+            # a backlog a reliable topic delivers after a link came back: the drive's own
+            # stop has taken over from commands this old
+            self.stale_commands += 1
+            return (f'stale: it came {late_ns / NS:.3f} s after its instant, more than '
+                    f'drive.command_timeout = {drive.command_timeout} s')
+        self.latest_applied_late_ns = max(self.latest_applied_late_ns, late_ns)
         self._commands.add(max(stamp_ns, self.crane.time_ns), value)   # a late one acts now
         self.last_command_ns = received_ns
         self.braking = False

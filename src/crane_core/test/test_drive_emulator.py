@@ -91,6 +91,21 @@ def test_bad_commands_are_refused_with_the_reason(drive_config):
     assert emulator.command(EPOCH, 0.1, EPOCH) is None
 
 
+def test_a_command_later_than_the_timeout_is_stale_and_refused(drive_config):
+    # after a cut link, a reliable topic delivers what it held back: the drive's own stop
+    # has taken over from a command that old
+    emulator = DriveEmulator(drive_config, EPOCH)
+    timeout_ns = round(drive_config.drive.command_timeout * NS)
+    speed = drive_config.drive.a_max * drive_config.drive.command_period   # one period's step
+    assert 'stale' in emulator.command(EPOCH - timeout_ns - 1, speed, EPOCH)
+    assert (emulator.stale_commands, emulator.last_command_ns) == (1, None)
+    assert emulator.command(EPOCH - timeout_ns, speed, EPOCH) is None     # just in time: acts now
+    assert emulator.command(EPOCH + NS // 10, speed, EPOCH) is None        # prepared ahead
+    assert emulator.latest_applied_late_ns == timeout_ns
+    emulator.advance(EPOCH + round(drive_config.drive.command_period * NS))
+    assert emulator.crane.reference == pytest.approx(speed)
+
+
 def test_sensors_are_jittered_lost_quantized_and_seeded(drive_config):
     sensors = drive_config.sensors
 

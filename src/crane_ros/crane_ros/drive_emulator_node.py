@@ -15,8 +15,10 @@ It takes ``cmd/velocity`` (geometry_msgs/TwistStamped, twist.linear.x the speed 
 for the end of the interval from the stamp) or, with ``drive.command_input: acceleration``,
 ``cmd/accel``. A command that is not finite, beyond the limits or stamped further than
 ``command_window`` from the host clock is dropped and counted (``dropped_inputs`` on
-/diagnostics); none for ``command_timeout`` and the drive stops the crane at a_max
-(``command_timeouts``). Its configuration is ``drive_file`` (config/drive_emulator.yaml).
+/diagnostics), as is one that came more than ``command_timeout`` after its instant
+(``stale_commands`` too; ``latest_applied_late_ms``: the most an applied one came late);
+none for ``command_timeout`` and the drive stops the crane at a_max (``command_timeouts``).
+Its configuration is ``drive_file`` (config/drive_emulator.yaml).
 """
 
 from geometry_msgs.msg import AccelStamped, TwistStamped
@@ -48,7 +50,8 @@ class DriveEmulatorNode(CraneNode):
             raise ConfigError('--ros-args', 'use_sim_time', 'the drive runs on the host clock')
         self.config = load_drive_config(path)
         self.emulator = DriveEmulator(self.config, self._now_ns())
-        self.health = Health(self, {'dropped_inputs': 0, 'command_timeouts': 0, 'dropouts': 0})
+        self.health = Health(self, {'dropped_inputs': 0, 'command_timeouts': 0, 'dropouts': 0,
+                                    'stale_commands': 0, 'latest_applied_late_ms': 0.0})
         self.measurements = self.create_publisher(JointState, 'measurements', MEASUREMENT_QOS)
         self.states = self.create_publisher(JointState, 'state', STATE_QOS)
         if self.config.drive.command_input == 'velocity':
@@ -81,14 +84,15 @@ class DriveEmulatorNode(CraneNode):
             p, v, theta, omega = true.state
             self.states.publish(_stamped(true.stamp_ns, (p, theta), (v, omega),
                                          (true.force, 0.0)))
-        counters = self.health.counters
-        if (self.emulator.timeouts, self.emulator.dropouts) != (counters['command_timeouts'],
-                                                                counters['dropouts']):
-            if self.emulator.timeouts != counters['command_timeouts']:
+        counters, emulator = self.health.counters, self.emulator
+        now = {'command_timeouts': emulator.timeouts, 'dropouts': emulator.dropouts,
+               'stale_commands': emulator.stale_commands,
+               'latest_applied_late_ms': round(emulator.latest_applied_late_ns / 1e6, 1)}
+        if any(counters[key] != value for key, value in now.items()):
+            if emulator.timeouts != counters['command_timeouts']:
                 self.get_logger().error(f'no command for {self.config.drive.command_timeout} s:'
                                         ' the drive brakes to rest within a_max')
-            counters['command_timeouts'] = self.emulator.timeouts
-            counters['dropouts'] = self.emulator.dropouts
+            counters.update(now)
             self.health.publish()
 
 
