@@ -101,6 +101,7 @@ class ControllerNode(CraneNode):
         self.softened_periods = 0
         self.bound_periods = 0          # periods whose solver work reached its bound
         self.latency_ms = 0.0           # of the latest command: estimate in, command out
+        self.sent_ns = 0                # host clock [ns] when the latest command was published
         self.accel_publisher = self.create_publisher(AccelStamped, 'cmd/accel', RELIABLE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'cmd/force', RELIABLE_QOS)
         self.velocity_publisher = self.create_publisher(TwistStamped, 'cmd/velocity',
@@ -431,6 +432,7 @@ class ControllerNode(CraneNode):
             self.get_logger().error(f'move stopped, braking to rest: {self.reported_stop}')
         stamp = self.clock.stamp(instant)
         self.published[instant] = self._publish_command(stamp, command)
+        self.sent_ns = wall.time_ns()       # host clock: another host's latency is measured by it
         for old in sorted(self.published)[:-2]:
             del self.published[old]
         self.latency_ms = 1e3 * (wall.perf_counter() - received)
@@ -580,7 +582,8 @@ class ControllerNode(CraneNode):
                   'dropped_inputs': self.dropped_inputs,
                   'rejected_goals': self.rejected_goals,
                   'latency_ms': f'{self.latency_ms:.4f}',
-                  'instant': instant, 'estimate_sample': self.estimate[0]}
+                  'instant': instant, 'estimate_sample': self.estimate[0],
+                  'sent_ns': self.sent_ns}
         if report is not None:
             values.update(solver_status=report.status, iterations=report.iterations,
                           solve_time_ms=f'{1e3 * report.solve_time_s:.4f}')
