@@ -187,8 +187,13 @@ class SafeStop(Controller):
         self._speed = speed
         self._blind = False
 
-    def blind(self) -> None:
-        """Track the speed from here on by the commands alone: the state is stale."""
+    def blind(self, speed: float) -> None:
+        """Track the speed from here on by the commands alone, from ``speed``: the state is stale.
+
+        ``speed`` is what the commands so far left the drive's reference at, not a stale
+        estimate's: braking it to exactly 0 leaves a velocity-mode drive no reference to creep at.
+        """
+        self._speed = speed
         self._blind = True
 
     def command(self, time: float, state: Sequence[float]) -> float:

@@ -114,13 +114,14 @@ class Move:
     def stop(self, reason: str, speed: float, blind: bool = False) -> None:
         """Brake to rest within a_max and hold, from ``speed`` [m/s]; the first reason stays.
 
-        ``blind``: the state is stale, so the braking tracks the speed by its own commands.
+        ``blind``: the state is stale, so the braking tracks the speed by its own commands,
+        from ``speed``, the speed they commanded (``SafeStop.blind``).
         """
         if self.stopping is None:
             self.stopping = SafeStop(self.config, self.controller.period, speed)
             self.stop_reason = reason
         if blind:
-            self.stopping.blind()
+            self.stopping.blind(speed)
 
     def command(self, instant: int, state: Sequence[float],
                 observed_at: int | None = None) -> Command:

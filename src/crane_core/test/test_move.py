@@ -108,6 +108,19 @@ def test_a_stop_keeps_its_first_reason_and_a_blind_stop_brakes_by_its_own_comman
     assert speeds[-1] == pytest.approx(0.3 - 5 * 0.1 * config.limits.a_max)
 
 
+def test_a_blind_stop_brakes_the_commanded_speed_to_exactly_zero(config):
+    # stopped closed on the estimate (0.05 m/s), then blind with the drive's reference at
+    # 0.053 m/s: the braking ends the reference at 0, not at the 3 mm/s between the two,
+    # which a velocity-mode drive would creep at
+    stop = SafeStop(config, 0.1, 0.05)
+    reference = 0.053
+    reference += 0.1 * stop.command(0.0, (0.0, 0.05, 0.0, 0.0))
+    stop.blind(reference)
+    for k in range(1, 10):
+        reference += 0.1 * stop.command(0.1 * k, (0.0, 0.05, 0.0, 0.0))
+    assert reference == pytest.approx(0.0, abs=1e-15) and stop.at_rest
+
+
 def test_the_safe_stop_closed_on_the_state_ends_at_rest(config):
     stop = SafeStop(config, 0.1, 0.05)
     commands = [stop.command(0.0, (0.0, speed, 0.0, 0.0)) for speed in (0.05, 0.03)]

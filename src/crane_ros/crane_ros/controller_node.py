@@ -409,8 +409,8 @@ class ControllerNode(CraneNode):
         silent_s = wall.perf_counter() - received
         self.stale_ticks = self.stale_ticks + 1 if silent_s > self.estimate_timeout else 0
         if self.stale_ticks == 2:
-            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s', state[1],
-                           blind=True)
+            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s',
+                           self._commanded_speed(state[1]), blind=True)
             self._publish_health(self.clock.stamp(sample), DiagnosticStatus.ERROR,
                                  f'safe stop: {self.move.stop_reason}',
                                  {'controller_type': self.controller_type})
@@ -485,6 +485,15 @@ class ControllerNode(CraneNode):
             metrics = goal.metrics.metrics(end_sample) if goal.metrics is not None else {}
         goal.end(outcome, reason, metrics)
         self.get_logger().info(f'goal {outcome}: {reason}')
+
+    def _commanded_speed(self, estimated: float) -> float:
+        """Return the speed the move's commands so far asked of the drive (its reference).
+
+        ``estimated`` before the move's first command.
+        """
+        if self.speed_reference is None or self.speed_reference[0] is not self.move:
+            return estimated
+        return self.speed_reference[1].speed
 
     def _publish_command(self, stamp, command: Command) -> tuple:
         """Publish the command for the interval from ``stamp``, in each drive's terms.
