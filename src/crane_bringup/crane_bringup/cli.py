@@ -339,6 +339,41 @@ def run_status(args: argparse.Namespace) -> int:
     return status(valid_namespace(args.namespace))
 
 
+def run_two_hosts(args: argparse.Namespace) -> int:
+    """``./crane two-hosts``: the two-host check in network namespaces (root)."""
+    from crane_bringup import netns_hosts
+    from crane_bringup.domain import claim_domain
+    from crane_bringup.errors import GraphError
+    from crane_bringup.link_check import format_figures
+    if os.geteuid() != 0:
+        print('crane: two-hosts makes network namespaces: run it as root', file=sys.stderr)
+        return 1
+    claim = claim_domain()
+    try:
+        figures = netns_hosts.two_hosts(Path(args.out), claim.domain_id, config_dir())
+    except GraphError as error:
+        print(f'crane: {error}', file=sys.stderr)
+        return 1
+    finally:
+        claim.release()
+    print(format_figures(figures['link']))
+    print(netns_hosts.format_probes(figures))
+    failures = netns_hosts.missed(figures)
+    (Path(args.out) / 'figures.json').write_text(json.dumps(figures, indent=2) + '\n')
+    for failure in failures[len(figures['link']['failures']):]:
+        print(f'target missed: {failure}')
+    return 1 if failures else 0
+
+
+def run_firewall(args: argparse.Namespace) -> int:
+    """``./crane firewall --peer ADDR ...``: the nftables rule set, for ``nft -f -``."""
+    from crane_bringup.domain import environment_domain
+    from crane_bringup.firewall import ruleset
+    domain_id = args.domain if args.domain is not None else environment_domain(default=0)
+    print(ruleset(args.peer, domain_id), end='')
+    return 0
+
+
 def up_destinations(args: argparse.Namespace) -> list[Destination]:
     return [*out_destination(args),
             *([Destination('--record', Path(args.record))] if args.record else [])]
@@ -377,6 +412,18 @@ def add_service_commands(commands) -> None:
                                  'their last diagnostics; exit 1 if incomplete or in ERROR')
     status.add_argument('--namespace', default='', help=namespace_help)
     status.set_defaults(handler=run_status, alpha=None)
+    hosts = commands.add_parser('two-hosts', help='the crane across two hosts (network '
+                                'namespaces, root): moves, a 2 s cut of the link, a stranger')
+    hosts.add_argument('--out', default='out/two-hosts', help='logs and figures.json '
+                       '(default out/two-hosts)')
+    hosts.set_defaults(handler=run_two_hosts, alpha=None, destinations=out_destination)
+    firewall = commands.add_parser('firewall', help='print the nftables rule set that opens '
+                                   "the crane's DDS ports to the named peers only")
+    firewall.add_argument('--peer', action='append', default=[], metavar='ADDRESS',
+                          help='an IPv4 address that may reach the crane (repeat for more)')
+    firewall.add_argument('--domain', type=int, choices=range(0, 233), metavar='ID',
+                          help="the ROS_DOMAIN_ID (default: the shell's, 0 when unset)")
+    firewall.set_defaults(handler=run_firewall, alpha=None)
 
 
 def run_bag_info(args: argparse.Namespace) -> int:

@@ -200,3 +200,24 @@ def two_hosts(out: Path, domain_id: int, config_dir: Path) -> dict:
         run(control.argv(*allow_command(hosts.hosts['stranger'].address)))
         figures['named'] = probe(hosts, domain_id, out, 'named')
     return figures
+
+
+def missed(figures: dict) -> list[str]:
+    """Name every target the two-host figures miss (link_check's, and the stranger's)."""
+    failures = list(figures['link']['failures'])
+    stranger, named = figures['stranger'], figures['named']
+    if stranger['nodes'] or stranger['action_server'] or stranger['goal_accepted']:
+        failures.append(f'a host that is no named peer saw the crane: {stranger}')
+    if not (named['action_server'] and named['goal_accepted']):
+        failures.append(f'the stranger, once named, did not reach the crane: {named}')
+    return failures
+
+
+def format_probes(figures: dict) -> str:
+    lines = []
+    for name, said in (('not a named peer', 'stranger'), ('once named', 'named')):
+        seen = figures[said]
+        lines.append(f'stranger, {name}: nodes seen {seen["nodes"] or "none"}, action server '
+                     f'{"found" if seen["action_server"] else "not found"}, goal '
+                     f'{"accepted" if seen["goal_accepted"] else "not accepted"}')
+    return '\n'.join(lines)
