@@ -261,8 +261,9 @@ def exit_cause(code: int) -> str:
 def ros_environment(domain_id: int) -> dict:
     """Return the environment of a graph's processes.
 
-    Its domain, this host only, and our Fast DDS profile (config/fastdds.xml: a dead node is
-    forgotten in 3 s) unless one is set.
+    Its domain, this host only (LOCALHOST, whatever the shell says: other hosts are named,
+    by ROS_STATIC_PEERS, which is kept), and our Fast DDS profile (config/fastdds.xml: a
+    dead node is forgotten in 3 s) unless one is set.
     """
     environment = dict(os.environ)
     environment['ROS_DOMAIN_ID'] = str(domain_id)
@@ -271,6 +272,12 @@ def ros_environment(domain_id: int) -> dict:
         environment.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
                                str(Path(environment['CRANE_CONFIG_DIR']) / 'fastdds.xml'))
     return environment
+
+
+def discovery_scope(environment: dict) -> str:
+    """Say which hosts a process of ``environment`` discovers: its own, and its static peers."""
+    peers = [peer for peer in environment.get('ROS_STATIC_PEERS', '').split(';') if peer]
+    return 'this host' + (f' and the static peers {", ".join(peers)}' if peers else ' only')
 
 
 def wait_at_rest(watch, config: CraneConfig, source: str) -> str | None:

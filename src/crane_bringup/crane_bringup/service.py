@@ -27,9 +27,10 @@ import time as wall
 
 from crane_bringup.domain import environment_domain
 from crane_bringup.errors import GraphError
-from crane_bringup.orchestrate import (DRIVE_EMULATOR, EXECUTABLES, exit_cause, params_file,
-                                       Processes, RECORDER, ros_environment, RunOptions,
-                                       signals_held, start_drive_emulator, wait_at_rest)
+from crane_bringup.orchestrate import (discovery_scope, DRIVE_EMULATOR, EXECUTABLES,
+                                       exit_cause, params_file, Processes, RECORDER,
+                                       ros_environment, RunOptions, signals_held,
+                                       start_drive_emulator, wait_at_rest)
 from crane_bringup.service_clients import CraneWatch, running_nodes, use_shell_domain
 from crane_core.config import CraneConfig
 from crane_ros.drive_emulator_node import DriveEmulatorNode
@@ -184,7 +185,8 @@ def up(options: RunOptions, config: CraneConfig, nodes_yaml: Path) -> int:
         names = ', '.join(EXECUTABLES[name] for name in service.backoff)
         mode = 'hardware' if options.hardware else 'simulation'
         print(f'crane up: {mode} ({names}) in realtime, '
-              f'ROS_DOMAIN_ID={options.domain_id}, namespace {options.namespace or "/"}'
+              f'ROS_DOMAIN_ID={options.domain_id}, namespace {options.namespace or "/"}, '
+              f'discovering {discovery_scope(os.environ)}'
               + (f', recording into {options.bag}' if options.bag else '')
               + f'; node logs in {service.processes.logs}; SIGINT or SIGTERM stops it',
               flush=True)
@@ -212,7 +214,8 @@ def emulate_drive(options: RunOptions, drive_file: Path) -> int:
         options.out.mkdir(parents=True, exist_ok=True)
         drive = start_drive_emulator(options, drive_file)
         log = drive.logs / f'{DRIVE_EMULATOR}.log'
-        print(f'crane drive-emulator: {DriveEmulatorNode.NAME} ({drive_file}) in {where}; '
+        print(f'crane drive-emulator: {DriveEmulatorNode.NAME} ({drive_file}) in {where}, '
+              f'discovering {discovery_scope(os.environ)}; '
               f'its log {log}; SIGINT or SIGTERM stops it', flush=True)
         while not stop.wait(CHECK_S):
             if drive.dead():
