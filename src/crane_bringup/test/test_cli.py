@@ -17,7 +17,7 @@ from crane_bag.damage import flip_bytes_in_chunk
 from crane_bag.metadata import load_metadata
 from crane_bag.qos import profile
 from crane_bag.writer import BagWriter
-from crane_bringup import cli
+from crane_bringup import cli, orchestrate
 from crane_core.metrics import METRIC_KEYS
 
 CONFIG_DIR = Path(__file__).resolve().parents[3] / 'config'
@@ -381,3 +381,25 @@ def test_the_busy_processes_of_the_realtime_bench_run_during_it_and_are_gone_aft
 def test_a_negative_load_is_refused(capsys):
     assert cli.main(['bench', '--realtime', '--load', '-1']) == 2
     assert '--load: -1: must be a number of processes' in capsys.readouterr().err
+
+
+def test_firewall_prints_the_rule_set_of_the_shells_domain_for_nft(capsys, monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '5')
+    assert cli.main(['firewall', '--peer', '10.0.0.2', '--peer', '10.0.0.3']) == 0
+    rules = capsys.readouterr().out
+    assert 'udp dport 8650-8899 ip saddr @peers accept' in rules           # 7400 + 250 x 5
+    assert 'elements = { 10.0.0.2, 10.0.0.3 }' in rules
+    assert cli.main(['firewall', '--domain', '0']) == 0
+    assert 'udp dport 7400-7649 drop' in capsys.readouterr().out
+
+
+def test_a_firewall_peer_that_is_no_ipv4_address_is_refused(capsys):
+    assert cli.main(['firewall', '--peer', '10.0.0']) == 2
+    error = capsys.readouterr().err
+    assert "'10.0.0'" in error and 'Traceback' not in error
+
+
+def test_discovery_is_this_host_and_the_named_static_peers():
+    assert orchestrate.discovery_scope({}) == 'this host only'
+    assert orchestrate.discovery_scope({'ROS_STATIC_PEERS': '10.0.0.2;10.0.0.3'}) == \
+        'this host and the static peers 10.0.0.2, 10.0.0.3'
