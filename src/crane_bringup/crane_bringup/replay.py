@@ -460,7 +460,10 @@ class RerunDriver(SpunNode):
                     and self.node.count_publishers('cmd/force') > 0
                     and (self.recorded_commands.get_subscription_count() > 0
                          and self.forwarded.get_subscription_count() > 0
-                         and self.node.count_publishers('estimate') > 0 if self.realtime
+                         and self.node.count_publishers('estimate') > 0
+                         # both on sim time: one that missed the first /clock (volatile, best
+                         # effort) took the recorded commands for stamps from the future
+                         and self.clock_publisher.get_subscription_count() >= 2 if self.realtime
                          else self.node.count_subscribers('estimate') >= 2))
         if not self.wait_until(connected, GRAPH_TIMEOUT_S, check):
             raise GraphError('the fresh estimator and controller did not connect within '
