@@ -101,6 +101,7 @@ class ControllerNode(CraneNode):
         self.softened_periods = 0
         self.bound_periods = 0          # periods whose solver work reached its bound
         self.latency_ms = 0.0           # of the latest command: estimate in, command out
+        self.sent_ns = 0                # host clock [ns] when the latest command was published
         self.accel_publisher = self.create_publisher(AccelStamped, 'cmd/accel', RELIABLE_QOS)
         self.force_publisher = self.create_publisher(WrenchStamped, 'cmd/force', RELIABLE_QOS)
         self.velocity_publisher = self.create_publisher(TwistStamped, 'cmd/velocity',
@@ -408,8 +409,8 @@ class ControllerNode(CraneNode):
         silent_s = wall.perf_counter() - received
         self.stale_ticks = self.stale_ticks + 1 if silent_s > self.estimate_timeout else 0
         if self.stale_ticks == 2:
-            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s', state[1],
-                           blind=True)
+            self.move.stop(f'stale estimate: none received for {silent_s:.3f} s',
+                           self._commanded_speed(state[1]), blind=True)
             self._publish_health(self.clock.stamp(sample), DiagnosticStatus.ERROR,
                                  f'safe stop: {self.move.stop_reason}',
                                  {'controller_type': self.controller_type})
@@ -431,6 +432,7 @@ class ControllerNode(CraneNode):
             self.get_logger().error(f'move stopped, braking to rest: {self.reported_stop}')
         stamp = self.clock.stamp(instant)
         self.published[instant] = self._publish_command(stamp, command)
+        self.sent_ns = wall.time_ns()       # host clock: another host's latency is measured by it
         for old in sorted(self.published)[:-2]:
             del self.published[old]
         self.latency_ms = 1e3 * (wall.perf_counter() - received)
@@ -483,6 +485,15 @@ class ControllerNode(CraneNode):
             metrics = goal.metrics.metrics(end_sample) if goal.metrics is not None else {}
         goal.end(outcome, reason, metrics)
         self.get_logger().info(f'goal {outcome}: {reason}')
+
+    def _commanded_speed(self, estimated: float) -> float:
+        """Return the speed the move's commands so far asked of the drive (its reference).
+
+        ``estimated`` before the move's first command.
+        """
+        if self.speed_reference is None or self.speed_reference[0] is not self.move:
+            return estimated
+        return self.speed_reference[1].speed
 
     def _publish_command(self, stamp, command: Command) -> tuple:
         """Publish the command for the interval from ``stamp``, in each drive's terms.
@@ -580,7 +591,8 @@ class ControllerNode(CraneNode):
                   'dropped_inputs': self.dropped_inputs,
                   'rejected_goals': self.rejected_goals,
                   'latency_ms': f'{self.latency_ms:.4f}',
-                  'instant': instant, 'estimate_sample': self.estimate[0]}
+                  'instant': instant, 'estimate_sample': self.estimate[0],
+                  'sent_ns': self.sent_ns}
         if report is not None:
             values.update(solver_status=report.status, iterations=report.iterations,
                           solve_time_ms=f'{1e3 * report.solve_time_s:.4f}')
