@@ -9,7 +9,7 @@
 # pip the CA bundle as a build secret (mounted for the set-up step only, never stored):
 #   --secret id=ca_bundle,src=/etc/ssl/certs/ca-certificates.crt
 # --format docker (podman, buildah): the OCI format has no HEALTHCHECK; docker needs none.
-# docker/README-deploying.md has the rest (run, compose, volumes, healthcheck).
+# README.md, "Deploying", has the rest (run, compose, volumes, healthcheck).
 ARG BASE=ros:jazzy-ros-base
 
 # The set-up stage: the compilers and headers crane_interfaces is built with stay here.
