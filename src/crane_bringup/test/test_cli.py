@@ -279,16 +279,17 @@ def test_bench_compares_osqp_with_daqp_and_the_reference_solver():
     assert 'ratio to OSQP' in report and 'reached the bound' in report
 
 
-@pytest.mark.parametrize('options, message', [
-    (['--remap', '/cmd/accel'], 'a remap is FROM:=TO'),
-    (['--rate', '0'], 'the rate must be a positive number'),
-    (['--topics', '/nope'], 'the bag has no topic /nope'),
-    (['--rerun'], 'holds no crane configuration'),
+@pytest.mark.parametrize('options, status, message', [
+    (['--remap', '/cmd/accel'], 2, 'a remap is FROM:=TO'),              # bad input
+    (['--rate', '0'], 2, 'the rate must be a positive number'),
+    (['--topics', '/nope'], 2, 'the bag has no topic /nope'),
+    (['--rerun'], 1, 'holds no crane configuration'),                  # the re-run failed
 ])
-def test_replay_rejects_bad_options_with_the_reason(tmp_path, capsys, options, message):
+def test_replay_rejects_bad_options_with_the_reason(tmp_path, capsys, options, status,
+                                                    message):
     write_small_bag(tmp_path / 'bag')
     assert cli.main(['replay', str(tmp_path / 'bag'), *options,
-                     '--out', str(tmp_path / 'out')]) in (1, 2)
+                     '--out', str(tmp_path / 'out')]) == status
     assert message in capsys.readouterr().err
 
 
