@@ -145,9 +145,12 @@ class CosineProfile(Controller):
         return (self._amplitude * sine + self._ramp * ramp) / self.period
 
 
-# An overhead crane crosses its bay in a minute or two; the MPC's QP grows with the periods of
-# the move (1200 at 120 s), and the others are checked on a predicted run of all of it.
-MAX_MOVE_DURATION = 120.0
+# The MPC plans every period of the move before it starts, and the planning grows steeply
+# with them: for 0.3 m, start_controller('mpc') took 0.46 s at 20 s, 1.2 s at 30 s, 2.9 s at
+# 40 s, 18 s at 60 s and 138 s at 120 s here, the controller deaf meanwhile (a fuzzed goal of
+# 100 s outlasted its stop). At v_max = 0.4 m/s, 30 s crosses a 12 m bay; the other
+# controllers are checked on a predicted run of all of it.
+MAX_MOVE_DURATION = 30.0
 
 
 def config_for_goal(config: CraneConfig, target: float, duration: float) -> CraneConfig:
