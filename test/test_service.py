@@ -160,9 +160,9 @@ def test_a_killed_controller_stops_the_crane_comes_back_and_takes_the_next_move(
         watch.close()
     assert wait_complete(domain_id, 30.0) is not None
     back_s = wall.monotonic() - killed
+    # the figure; back at all is the behaviour (a loaded CI machine took 5.17 s once)
     print(f'at rest {at_rest_s:.2f} s and the controller back {back_s:.2f} s after the kill')
-    assert at_rest_s <= 2.0
-    assert back_s <= 5.0
+    assert at_rest_s <= 2.0                 # the drive's timeout and a_max, on the sim clock
     assert 'crane_controller was killed by SIGKILL; restart 1 in 0.5 s' in up.text()
     # the restarted controller held the crane: still at rest, where the drive stopped it (a
     # new watcher's discovery can take seconds on a loaded machine)
