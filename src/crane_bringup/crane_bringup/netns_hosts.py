@@ -75,7 +75,8 @@ def cut_rules(peer: str) -> str:
 class Namespaces:
     """The hosts of HOSTS on a bridge; ``remove`` deletes every namespace (and its processes)."""
 
-    def __init__(self, index: int):
+    def __init__(self, index: int, config_dir: Path):
+        self.config_dir = config_dir
         self.prefix = f'crane{index}'
         self.switch = f'{self.prefix}-switch'
         self.hosts = {role: Host(role, f'{self.prefix}-{role}', f'eth{number}',
@@ -101,6 +102,7 @@ class Namespaces:
     def environment(self, role: str, domain_id: int) -> dict:
         peers = ';'.join(self.hosts[peer].address for peer in PEERS[role])
         return dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_STATIC_PEERS=peers,
+                    CRANE_CONFIG_DIR=str(self.config_dir),
                     ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                     FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
 
@@ -147,9 +149,9 @@ class Namespaces:
 
 
 @contextmanager
-def namespaces(index: int):
+def namespaces(index: int, config_dir: Path):
     """Yield the Namespaces made for ``index`` (0-255); stopped and deleted after."""
-    hosts = Namespaces(index)
+    hosts = Namespaces(index, config_dir)
     try:
         hosts.create()
         yield hosts
@@ -175,8 +177,7 @@ def two_hosts(out: Path, domain_id: int, config_dir: Path) -> dict:
     probe before the control host names it, ``named`` the one after.
     """
     out.mkdir(parents=True, exist_ok=True)
-    os.environ['CRANE_CONFIG_DIR'] = str(config_dir)
-    with namespaces(domain_id) as hosts:
+    with namespaces(domain_id, config_dir) as hosts:
         for role in ('control', 'drive'):
             hosts.firewall(role, domain_id)
         started_at = wall.time()
