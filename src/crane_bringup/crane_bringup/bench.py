@@ -6,7 +6,6 @@ period's iterations (``mpc.period_iterations``) is measured by how many periods 
 and by J against a run with a generous bound.
 """
 
-from dataclasses import replace
 import time as clock
 from typing import Callable
 
@@ -14,7 +13,7 @@ import clarabel
 import numpy as np
 from scipy import sparse
 
-from crane_core.config import CraneConfig, MPC_SOLVERS
+from crane_core.config import CraneConfig, MPC_SOLVERS, replace
 from crane_core.metrics import compute_metrics
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import RecordedQp, solve_passing_interrupts, SOLVED

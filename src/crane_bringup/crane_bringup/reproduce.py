@@ -1,6 +1,6 @@
 """Sec. 5 of the paper in batch: every case it reports, our numbers beside its numbers."""
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
@@ -8,7 +8,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, replace
 from crane_core.metrics import compute_metrics
 from crane_core.move_optimum import optimize_moves, Playback
 from crane_core.mpc import EnergySwingMpc

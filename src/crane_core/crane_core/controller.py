@@ -8,12 +8,11 @@ is: ``'acceleration'``, the trolley acceleration [m/s^2] that a drive turns into
 attributes of the base class that default to nothing.
 """
 
-from dataclasses import replace
 import math
 from typing import Sequence
 
 from crane_core.command_limits import clip_acceleration
-from crane_core.config import CraneConfig, PlantParams
+from crane_core.config import CraneConfig, PlantParams, replace
 from crane_core.plant import accelerations, actuating_force_for, friction_force
 
 COMMAND_KINDS = ('acceleration', 'force')

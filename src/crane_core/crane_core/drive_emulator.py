@@ -24,15 +24,16 @@ move that lands here is a check of the stack, not of the model against itself.
   noisy. Seeded: the same seed gives the same draws.
 """
 
-from dataclasses import dataclass
 import math
 from pathlib import Path
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
+from pydantic import model_validator
 
-from crane_core.config import (_check, _non_negative, _positive, ConfigError, FrictionParams,
-                               PlantParams, read_yaml, section_from)
+from crane_core.config import document_config, FrictionParams, PlantParams, read_yaml
+from crane_core.config_models import Fraction, NonNegative, Positive, Section, Seed
+from crane_core.config_rules import disagreement
 from crane_core.plant import actuating_force_for
 from crane_core.stamped_commands import StampedCommands
 
@@ -40,38 +41,34 @@ COMMAND_INPUTS = ('velocity', 'acceleration')
 NS = 1_000_000_000
 
 
-@dataclass(frozen=True)
-class DriveParams:
+class DriveParams(Section):
     """The drive: its input, speed loop, limits, watchdog and integration step (``drive``)."""
 
-    command_input: str = _check(
-        lambda v: None if v in COMMAND_INPUTS else f'must be one of {COMMAND_INPUTS}', str)
-    command_period: float = _check(_positive)  # a velocity command's ramp lasts this [s]
-    tau: float = _check(_positive)             # speed loop time constant [s]
-    step: float = _check(_positive)            # RK4 step [s]
-    v_max: float = _check(_positive)           # [m/s]
-    a_max: float = _check(_positive)           # [m/s^2]
-    command_timeout: float = _check(_positive)  # [s]
-    command_window: float = _check(_positive)  # a stamp further from the host clock: dropped [s]
-    tick: float = _check(_positive)            # the node integrates and publishes this often [s]
+    command_input: Literal[COMMAND_INPUTS]
+    command_period: Positive    # a velocity command's ramp lasts this [s]
+    tau: Positive               # speed loop time constant [s]
+    step: Positive              # RK4 step [s]
+    v_max: Positive             # [m/s]
+    a_max: Positive             # [m/s^2]
+    command_timeout: Positive   # [s]
+    command_window: Positive    # a stamp further from the host clock: dropped [s]
+    tick: Positive              # the node integrates and publishes this often [s]
 
 
-@dataclass(frozen=True)
-class SensorParams:
+class SensorParams(Section):
     """The encoder, the swing sensor, their timing and the true-state topic (``sensors``)."""
 
-    period: float = _check(_positive)               # nominal acquisition period [s]
-    stamp_jitter: float = _check(_non_negative)     # acquisition: nominal +- this [s]
-    send_delay: float = _check(_non_negative)       # sent within this after acquisition [s]
-    dropout: float = _check(lambda v: None if 0.0 <= v < 1.0 else 'must be in [0, 1)')
-    encoder_resolution: float = _check(_positive)   # [m]
-    swing_noise: float = _check(_non_negative)      # standard deviation [rad]
-    state_period: float = _check(_positive)         # the true state on ``state`` [s]
-    seed: int = _check(_non_negative, int)
+    period: Positive                # nominal acquisition period [s]
+    stamp_jitter: NonNegative       # acquisition: nominal +- this [s]
+    send_delay: NonNegative         # sent within this after acquisition [s]
+    dropout: Fraction
+    encoder_resolution: Positive    # [m]
+    swing_noise: NonNegative        # standard deviation [rad]
+    state_period: Positive          # the true state on ``state`` [s]
+    seed: Seed
 
 
-@dataclass(frozen=True)
-class DriveConfig:
+class DriveConfig(Section):
     """Everything the emulator needs: the crane, its friction, the drive, the sensors."""
 
     plant: PlantParams
@@ -79,32 +76,23 @@ class DriveConfig:
     drive: DriveParams
     sensors: SensorParams
 
-
-_SECTIONS = {'plant': PlantParams, 'friction': FrictionParams, 'drive': DriveParams,
-             'sensors': SensorParams}
+    @model_validator(mode='after')
+    def _consistent(self) -> 'DriveConfig':
+        drive, sensors = self.drive, self.sensors
+        if drive.step >= drive.tau:
+            raise disagreement({'drive.step': drive.step, 'drive.tau': drive.tau},
+                               {'drive.step': 'must be below {others} (RK4 follows the speed '
+                                              'loop)'})
+        if 2.0 * sensors.stamp_jitter >= sensors.period:
+            raise disagreement(
+                {'sensors.stamp_jitter': sensors.stamp_jitter, 'sensors.period': sensors.period},
+                {'sensors.stamp_jitter': 'must be under half of {others}'})
+        return self
 
 
 def load_drive_config(path: str | Path) -> DriveConfig:
     """Read config/drive_emulator.yaml; a ConfigError names the file and the key."""
-    source = str(path)
-    document = read_yaml(Path(path))
-    if not isinstance(document, dict):
-        raise ConfigError(source, '<top level>', 'must be a mapping of sections')
-    for name in document:
-        if name not in _SECTIONS:
-            raise ConfigError(source, str(name),
-                              f'unknown section (known: {", ".join(_SECTIONS)})')
-    sections = {name: section_from(cls, document.get(name), source, name)
-                for name, cls in _SECTIONS.items()}
-    config = DriveConfig(**sections)
-    drive, sensors = config.drive, config.sensors
-    if drive.step >= drive.tau:
-        raise ConfigError(source, 'drive.step', f'must be below drive.tau = {drive.tau} s '
-                          f'(RK4 follows the speed loop), got {drive.step}')
-    if 2.0 * sensors.stamp_jitter >= sensors.period:
-        raise ConfigError(source, 'sensors.stamp_jitter', 'must be under half of '
-                          f'sensors.period = {sensors.period} s, got {sensors.stamp_jitter}')
-    return config
+    return document_config(DriveConfig, read_yaml(Path(path)), str(path))
 
 
 State = tuple[float, float, float, float]

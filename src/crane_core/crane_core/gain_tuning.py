@@ -15,13 +15,12 @@ with ``sensing.ideal`` (the true state fed back, as in the paper and ``./crane r
 each is held at its configured value: k_v of (33), k_E of (34).
 """
 
-from dataclasses import replace
 import math
 
 import numpy as np
 from scipy import optimize
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, replace
 from crane_core.metrics import arrival_time
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate

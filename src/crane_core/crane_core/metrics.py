@@ -7,11 +7,10 @@ counts only the intervals where the drive delivers work.
 """
 
 from bisect import bisect_left
-from dataclasses import replace
 
 import numpy as np
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, replace
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory
 
 METRIC_KEYS = (

@@ -27,13 +27,13 @@ How the paper's problem is posed (it leaves this open):
 * After T the controller holds the crane at p_d with zero swing: a discrete LQR on (14).
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from typing import Sequence
 
 import numpy as np
 
-from crane_core.config import CraneConfig, PlantParams
+from crane_core.config import CraneConfig, PlantParams, replace
 from crane_core.controller import check_reachable, Controller, InfeasibleTaskError
 from crane_core.linear_model import discretize
 from crane_core.lqr import lqr_gain

@@ -43,14 +43,14 @@ Numerics, each measured (``./crane bench`` prints the outcome):
   l1 try that failed) to 2400, and left no period unsolved.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import signal
 
 import numpy as np
 import osqp
 from scipy import sparse
 
-from crane_core.config import CraneConfig, PlantParams
+from crane_core.config import CraneConfig, PlantParams, replace
 from crane_core.linear_model import discretize
 from crane_core.qp_condensed import CondensedHorizon, DaqpSolver
 

@@ -6,11 +6,10 @@ ahead of the trolley (payload at ``p + l sin(theta)``), so accelerating forwards
 payload to negative angles. Forces are along +p [N].
 """
 
-from dataclasses import replace
 import math
 from typing import Sequence
 
-from crane_core.config import FrictionParams, ParameterStep, PlantParams
+from crane_core.config import FrictionParams, ParameterStep, PlantParams, replace
 
 State = tuple[float, float, float, float]
 

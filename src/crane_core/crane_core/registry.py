@@ -5,12 +5,11 @@ from the crane's state, and checks that the move stays within the limits, or rai
 InfeasibleTaskError with the reason.
 """
 
-from dataclasses import replace
 from typing import Callable, Sequence
 
 import numpy as np
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, replace
 from crane_core.controller import (check_reachable, Controller, CosineProfile,
                                    InfeasibleTaskError)
 from crane_core.energy_laws import E2Law, EemLaw, TkeLaw

@@ -1,9 +1,9 @@
-from dataclasses import replace
 import math
 
 import numpy as np
 import pytest
 
+from crane_core.config import replace
 from crane_core.gain_tuning import cost, TUNED_GAINS
 from crane_core.input_shaping import ShapedMove, shaper_impulses, trapezoid_for
 from crane_core.linear_model import discretize

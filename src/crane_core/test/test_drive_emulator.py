@@ -1,6 +1,5 @@
 """The drive emulator: speed loop, swing, command timeout, bad commands, sensors, its config."""
 
-from dataclasses import replace
 import math
 from pathlib import Path
 
@@ -8,7 +7,7 @@ import numpy as np
 import pytest
 
 from crane_core.command_limits import SpeedReference
-from crane_core.config import ConfigError, load_config
+from crane_core.config import ConfigError, load_config, replace
 from crane_core.drive_emulator import DriveEmulator, load_drive_config, NS
 from crane_core.sensing import Measurement, StateEstimator
 

@@ -59,7 +59,7 @@ def test_prediction_equals_the_papers_closed_forms():
 
 def test_linear_and_nonlinear_models_agree_on_a_small_angle_move(config, load):
     frictionless = load('friction.f_r0=0', 'friction.k_p=0', 'friction.k_r=0')
-    assert frictionless.friction == FrictionParams(0.0, 0.0, 0.0, 0.01)
+    assert frictionless.friction == FrictionParams(f_r0=0.0, k_p=0.0, k_r=0.0, xi=0.01)
     controller = CosineProfile(frictionless)
     run = simulate(frictionless, controller)
     moves = config.control_moves

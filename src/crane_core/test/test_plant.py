@@ -97,8 +97,8 @@ def test_friction_model_terms(config):
 
 
 def test_parameter_schedule_steps(config):
-    schedule = ParameterSchedule(config.plant, [ParameterStep(1.0, 'l', 1.0),
-                                                ParameterStep(4.0, 'm', 1.2)])
+    schedule = ParameterSchedule(config.plant, [ParameterStep(time=1.0, name='l', value=1.0),
+                                                ParameterStep(time=4.0, name='m', value=1.2)])
     assert schedule.at(0.9999).l == 0.75
     assert schedule.at(1.0).l == 1.0 and schedule.at(1.0).m == 1.025
     assert schedule.at(5.0).l == 1.0 and schedule.at(5.0).m == 1.2

@@ -1,9 +1,8 @@
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from crane_core.config import load_config
+from crane_core.config import load_config, replace
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import SOLVED
 from crane_core.qp_condensed import DaqpSolver, REGULARIZATION
