@@ -33,9 +33,8 @@ def graph(tmp_path):
         scenario_file = CONFIG / 'scenarios' / f'{scenario}.yaml' if scenario else None
         config = load_config(CONFIG / 'crane.yaml', [scenario_file] if scenario else [],
                              list(overrides))
-        options = RunOptions(config_file=CONFIG / 'crane.yaml', scenario_file=scenario_file,
-                             overrides=list(overrides), controller=controller, mode=mode,
-                             out=out, bag=bag, namespace=namespace)
+        options = RunOptions(controller=controller, mode=mode, out=out, bag=bag,
+                             namespace=namespace)
         return config, Graph(options, config, nodes_yaml)
     return build
 

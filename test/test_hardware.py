@@ -26,9 +26,7 @@ def hardware(tmp_path):
     """Return a function that starts the hardware graph and the emulated drive (a context)."""
     def start(*overrides):
         config = load_config(CONFIG / 'crane.yaml', [HARDWARE], list(overrides))
-        options = RunOptions(config_file=CONFIG / 'crane.yaml', scenario_file=HARDWARE,
-                             overrides=list(overrides), controller='mpc', mode='realtime',
-                             out=tmp_path, hardware=True)
+        options = RunOptions(controller='mpc', mode='realtime', out=tmp_path, hardware=True)
         return config, hardware_graph(options, config, CONFIG / 'nodes.yaml', DRIVE)
     return start
 
@@ -77,8 +75,6 @@ def test_without_commands_the_drive_brakes_within_a_max_and_holds(hardware):
 
 def test_hardware_mode_runs_only_in_realtime(tmp_path):
     config = load_config(CONFIG / 'crane.yaml', [HARDWARE])
-    options = RunOptions(config_file=CONFIG / 'crane.yaml', scenario_file=HARDWARE,
-                         overrides=[], controller='mpc', mode='lockstep', out=tmp_path,
-                         hardware=True)
+    options = RunOptions(controller='mpc', mode='lockstep', out=tmp_path, hardware=True)
     with pytest.raises(GraphError, match='realtime'):
         Graph(options, config, CONFIG / 'nodes.yaml')

@@ -217,9 +217,7 @@ def run_graph(args: argparse.Namespace) -> int:
             raise ConfigError('--bag', args.bag, 'exists: a bag is never written over')
         shutil.rmtree(bag)                   # the last run's, as everything else in --out
     options = orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml',
-        scenario_file=scenario_path(args.scenario) if args.scenario else None,
-        overrides=with_alpha(args), controller=args.controller, mode=args.mode,
+        controller=args.controller, mode=args.mode,
         out=out, bag=bag, namespace=namespace)
     try:
         graph = orchestrate.Graph(options, config, config_dir() / 'nodes.yaml')
@@ -301,9 +299,7 @@ def run_up(args: argparse.Namespace) -> int:
                           'lays config/hardware.yaml over crane.yaml (use --set)')
     scenario = str(config_dir() / 'hardware.yaml') if args.hardware else args.scenario
     options = orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml',
-        scenario_file=scenario_path(scenario) if scenario else None,
-        overrides=args.set, controller=args.controller, mode='realtime', out=Path(args.out),
+        controller=args.controller, mode='realtime', out=Path(args.out),
         bag=bag, namespace=valid_namespace(args.namespace), hardware=args.hardware)
     try:
         return service.up(options, load(scenario, args.set), config_dir() / 'nodes.yaml')
@@ -319,7 +315,6 @@ def run_drive_emulator(args: argparse.Namespace) -> int:
     drive_file = Path(args.file) if args.file else config_dir() / 'drive_emulator.yaml'
     load_drive_config(drive_file)           # a bad file is named here, before anything starts
     options = orchestrate.RunOptions(       # the drive's process: its out, domain, namespace
-        config_file=config_dir() / 'crane.yaml', scenario_file=None, overrides=[],
         controller='mpc', mode='realtime', out=Path(args.out),
         namespace=valid_namespace(args.namespace), hardware=True)
     try:
@@ -552,9 +547,7 @@ def demo_move(args: argparse.Namespace, mode: str):
     overrides = ['mpc.alpha=0.01', *args.set]
 
     def options_for(out: Path, bag: Path | None = None) -> orchestrate.RunOptions:
-        return orchestrate.RunOptions(
-            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
-            overrides=overrides, controller='mpc', mode=mode, out=out, bag=bag)
+        return orchestrate.RunOptions(controller='mpc', mode=mode, out=out, bag=bag)
     return load('nominal', overrides), options_for
 
 
@@ -581,7 +574,6 @@ def run_hardware_bench(args: argparse.Namespace) -> int:
     hardware = config_dir() / 'hardware.yaml'
     config = load(str(hardware), args.set)
     options = orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml', scenario_file=hardware, overrides=args.set,
         controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
     task = config.task
     targets = [task.p_d if move % 2 == 0 else 0.0 for move in range(args.moves)]

@@ -85,9 +85,8 @@ class Bench:
     def graph(self, name: str, *overrides: str, mode: str = 'lockstep',
               controller: str = 'mpc', bag: bool = False) -> Graph:
         out = self.folder(name)
-        options = RunOptions(config_file=self.config_dir / 'crane.yaml', scenario_file=None,
-                             overrides=list(overrides), controller=controller, mode=mode,
-                             out=out, bag=out / 'bag' if bag else None)
+        options = RunOptions(controller=controller, mode=mode, out=out,
+                             bag=out / 'bag' if bag else None)
         return Graph(options, self.config(*overrides), self.config_dir / 'nodes.yaml')
 
     def crane_run(self, name: str, *arguments: str,

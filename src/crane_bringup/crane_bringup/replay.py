@@ -35,7 +35,7 @@ from crane_bringup.goal_client import GoalClient
 from crane_bringup.monitor import CHECK_S, SpunNode
 from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, params_file,
                                        Processes, ros_environment, RunOptions)
-from crane_core.config import config_document, CraneConfig, load_config
+from crane_core.config import build_config, config_document, CraneConfig, parse_config
 from crane_core.registry import make_controller
 from crane_core.sensing import identify_filter_start, measured_state, Measurement
 from crane_ros.messages import (accepted_move, AcceptedMove, EVERY_MEASUREMENT_QOS,
@@ -240,19 +240,14 @@ def first_lost_sample(samples: list[int], step: int) -> int | None:
     return None
 
 
-def recorded_config(bag: Bag, overrides: list[str], out: Path) -> tuple[Path, CraneConfig]:
-    """Write the bag's configuration (with ``overrides``) to OUT/config.yaml; load it."""
+def recorded_config(bag: Bag, overrides: list[str]) -> CraneConfig:
+    """Return the bag's configuration with ``overrides`` (``--set``) laid over it."""
     text = bag.custom_data.get('crane.config_yaml')
     if not text:
         raise GraphError(f'{bag.path} holds no crane configuration (custom_data '
                          'crane.config_yaml): it was not recorded by ./crane run')
-    out.mkdir(parents=True, exist_ok=True)
-    recorded = out / 'recorded_config.yaml'
-    recorded.write_text(text)
-    config = load_config(recorded, [], overrides)
-    path = out / 'config.yaml'
-    path.write_text(yaml.safe_dump(config_document(config), sort_keys=False))
-    return path, config
+    source = f'{bag.path}: crane.config_yaml'
+    return build_config([(config_document(parse_config(text, source)), source)], overrides)
 
 
 def recorded_controller_settings(bag: Bag, clock: SampleClock) -> dict:
@@ -714,7 +709,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     if mode not in ('lockstep', 'realtime'):
         raise GraphError(f'{bag.path} was recorded in mode {mode!r}: a re-run knows lockstep '
                          'and realtime')
-    _, recorded_config_only = recorded_config(bag, [], out)
+    recorded_config_only = recorded_config(bag, [])
     clock = SampleClock(recorded_config_only.timing.t_0)
     recorded = read_recording(bag, clock)
     settings = recorded_controller_settings(bag, clock)
@@ -722,11 +717,10 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     recorded_sets = [f'{name}={value}' for name, value in settings.items()
                      if name != 'controller_type']
     # the alpha of the recorded move (the node's parameter may have changed it), unless --set
-    config_path, config = recorded_config(
-        bag, [*recorded_sets, f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides], out)
+    config = recorded_config(
+        bag, [*recorded_sets, f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides])
     domain = claim_domain(domain_id)
-    options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
-                         controller=controller or settings.get('controller_type')
+    options = RunOptions(controller=controller or settings.get('controller_type')
                          or bag.custom_data.get('crane.controller_type', 'mpc'),
                          mode=mode, out=out, domain_id=domain.domain_id)
     move_end = recorded_move_end(recorded.moves, config)

@@ -20,10 +20,10 @@ import matplotlib.pyplot as plt  # noqa: E402 (the backend must be chosen first)
 import numpy as np  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-import yaml  # noqa: E402
 
 from crane_bag.metadata import BagError  # noqa: E402
 from crane_bag.reader import Bag  # noqa: E402
+from crane_core.config import ConfigError, parse_config  # noqa: E402
 
 STATE_TYPE = 'sensor_msgs/msg/JointState'
 ACCEL_TYPE = 'geometry_msgs/msg/AccelStamped'
@@ -100,17 +100,9 @@ def configured_period(bag: Bag) -> float | None:
     if not text:
         return None
     try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise BagError(f'{bag.path}: crane.config_yaml is not YAML: {error}') from None
-    timing = document.get('timing') if isinstance(document, dict) else None
-    if not isinstance(timing, dict) or 't_0' not in timing:
-        return None
-    t_0 = timing['t_0']
-    if isinstance(t_0, bool) or not isinstance(t_0, (int, float)) or not t_0 > 0:
-        raise BagError(f'{bag.path}: crane.config_yaml has timing.t_0 = {t_0!r}, '
-                       'not a positive number')
-    return float(t_0)
+        return parse_config(text, f'{bag.path}: crane.config_yaml').timing.t_0
+    except ConfigError as error:
+        raise BagError(str(error)) from None
 
 
 def inferred_period_ns(stamps_ns: list[int]) -> int | None:

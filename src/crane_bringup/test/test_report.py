@@ -15,11 +15,14 @@ from crane_bag.qos import profile
 from crane_bag.reader import Bag
 from crane_bag.writer import BagWriter
 from crane_bringup.report import report, series, unique_labels
+from crane_core.config import dump_config, load_config
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 WALL_NS = 1_700_000_000_000_000_000          # log times: receive times, far from sim time
 CUSTOM = {'crane.controller_type': 'mpc', 'crane.mode': 'lockstep',
-          'crane.config_yaml': 'timing:\n  t_0: 0.001\n'}
+          'crane.config_yaml': dump_config(load_config(
+              Path(__file__).resolve().parents[3] / 'config' / 'crane.yaml',
+              overrides=['timing.t_0=0.001']))}
 SECOND_METRICS = {'final_position_m': 0.60012581, 'max_swing_rad': 0.0058825546,
                   'residual_swing_rad': 0.00512940, 'arrival_time_s': None,
                   'energy_J': 2.64003561, 'max_force_N': 4.91724587, 'terminal_met': True}

@@ -13,6 +13,7 @@ This module imports no ROS package: ``./crane`` checks the file before ROS is lo
 """
 
 from dataclasses import dataclass
+import math
 from pathlib import Path
 import re
 from typing import Any, Iterator, Mapping
@@ -20,7 +21,7 @@ from typing import Any, Iterator, Mapping
 import yaml
 
 from crane_bag.writer import COMPRESSIONS
-from crane_core.config import Choice, ConfigError, Interval, key_problem, key_rule, read_yaml
+from crane_core.config import ConfigError, key_problem, key_rule, read_yaml
 from crane_core.registry import CONTROLLER_NAMES
 
 MODES = ('lockstep', 'realtime')
@@ -76,15 +77,14 @@ def config_spec(key: str, description: str) -> Spec:
     closed: a value at an open end passes rclpy and is then rejected by the rule, which the
     description states.
     """
-    kind, rule = key_rule(key)
+    rule = key_rule(key)
     low = high = None
-    if isinstance(rule, Interval):
+    if not rule.options and (rule.low > -math.inf or rule.high < math.inf):
         low, high = rule.low, rule.high
-        if kind is int:
+        if rule.kind is int:
             low, high = int(low) + rule.low_open, min(high, INT64_MAX)
         description = f'{description}; must be {rule.said()}'
-    choices = rule.options if isinstance(rule, Choice) else ()
-    return Spec(description, kind, low, high, choices, key=key)
+    return Spec(description, rule.kind, low, high, rule.options, key=key)
 
 
 def config_backed(node: str) -> tuple[str, ...]:
@@ -126,11 +126,11 @@ CONTROLLER_TUNABLES = {
     'baselines.shaping_feedback_bandwidth': 'ZV/ZVD position feedback bandwidth [rad/s]',
 }
 
-# declared by every crane node (runtime.load_crane_config), and by rclpy on every node
+# declared by every crane node (runtime.ConfigParameters), and by rclpy on every node
 SHARED = {
-    'config_file': Spec('path of config/crane.yaml', str, read_only=True),
-    'scenario_file': Spec('a scenario YAML laid over it, or empty', str, read_only=True),
-    'overrides': Spec('section.key=value overrides, applied last', list, read_only=True),
+    'config_file': Spec("path of the run's resolved configuration (config.json, written by "
+                        './crane run and up), or of a file in the layout of config/crane.yaml',
+                        str, read_only=True),
     'use_sim_time': Spec('take time from /clock', bool),
     'start_type_description_service': Spec("rclpy's type description service", bool,
                                            read_only=True),
@@ -207,7 +207,10 @@ NODE_PARAMETERS: dict[str, dict[str, Spec]] = {
         'niceness': Spec('niceness of the thread that writes the bag: the control loop comes '
                          'first', int, 0, 19, read_only=True),
         **{key: Spec(f'{key} of the recorded run, kept in the bag', str, read_only=True)
-           for key in ('controller_type', 'mode', 'config_yaml')},
+           for key in ('controller_type', 'mode')},
+        # the name of bags recorded before the configuration was JSON (which is YAML too)
+        'config_yaml': Spec("the run's configuration (crane_core.config.dump_config), kept in "
+                            'the bag', str, read_only=True),
     },
 }
 

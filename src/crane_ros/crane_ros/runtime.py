@@ -21,8 +21,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from crane_core.config import (build_config, config_value, ConfigError, CraneConfig,
-                               read_config_documents)
+from crane_core.config import (build_config, config_document, config_value, ConfigError,
+                               CraneConfig, read_config)
 from crane_core.plant import ParameterSchedule
 from crane_ros.messages import SampleClock
 from crane_ros.parameters import (check_parameters_file, config_backed, NODE_PARAMETERS,
@@ -135,23 +135,21 @@ def declare(node: Node, name: str, default):
 class ConfigParameters:
     """A node's configuration, with its tunable keys (``limits.a_max``, ...) as parameters.
 
-    Every parameter of the node's table named as a crane.yaml key is declared with the loaded
-    configuration's value (file, scenario, overrides) as its default, so that a params file
-    and the config agree. A value from a params file, or set while the node runs, is checked
-    by building the configuration with it (crane_core.config's rules, every key together):
+    The configuration is the file of ``config_file``, read once: the resolved one that
+    ``./crane run`` and ``up`` write (validated by the model as it is), or a file in the
+    crane.yaml layout given by hand. Every parameter of the node's table named as a key is
+    declared with its value as default. A value from a params file, or set while the node
+    runs, is checked by validating the configuration with it (every rule, every key together):
     ``changed`` returns the new configuration, or raises the ConfigError with the reason.
     """
 
     def __init__(self, node: Node):
         self._node = node
         config_file = declare(node, 'config_file', '')
-        scenario = declare(node, 'scenario_file', '')
-        overrides = declare(node, 'overrides', [''])
         if not config_file:
             raise ConfigError('--ros-args', 'config_file', 'parameter is empty')
-        self._documents = read_config_documents(config_file, [scenario] if scenario else [])
-        self._overrides = [text for text in overrides if text]
-        loaded = build_config(self._documents, self._overrides)
+        loaded = read_config(config_file)
+        self._layer = (config_document(loaded), config_file)
         self.keys = config_backed(node.NAME)
         self.config = self._build({key: declare(node, key, config_value(loaded, key))
                                    for key in self.keys}, '--ros-args')
@@ -159,7 +157,7 @@ class ConfigParameters:
     def changed(self, parameters) -> CraneConfig | None:
         """Return the configuration that setting ``parameters`` makes; None if it is unchanged.
 
-        The files are those read at the start (an edit since does not creep in).
+        Over the file as read at the start (an edit since does not creep in).
         """
         values = {parameter.name: parameter.value for parameter in parameters
                   if parameter.name in self.keys}
@@ -169,7 +167,7 @@ class ConfigParameters:
         return self._build({**current, **values}, 'set_parameters')
 
     def _build(self, values: dict, source: str) -> CraneConfig:
-        return build_config(self._documents, self._overrides, values, source)
+        return build_config([self._layer], values=values, values_source=source)
 
 
 def load_crane_config(node: Node) -> CraneConfig:
