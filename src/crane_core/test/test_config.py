@@ -3,7 +3,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from crane_core.config import config_document, ConfigError, load_config, parse_override
+from crane_core.config import (config_document, ConfigError, dump_config, load_config,
+                               parse_config, parse_override, read_config)
 
 
 def test_defaults_are_the_papers(config):
@@ -135,6 +136,53 @@ def test_a_config_document_loads_back_to_the_same_config(tmp_path, base_config):
     path.write_text(yaml.safe_dump(config_document(config)))
     assert load_config(path) == config
     assert load_config(path) != load_config(base_config)
+    resolved = tmp_path / 'config.json'
+    resolved.write_text(dump_config(config))
+    assert read_config(resolved) == config
+    # a bag recorded before the JSON keeps a crane.yaml-layout YAML document
+    assert parse_config(path.read_text(), 'bag') == config
+
+
+@pytest.mark.parametrize('overlay_text, key, reason', [
+    ('limits: {a_max: -1}\n', 'limits.a_max', 'must be > 0, got -1.0'),
+    ('plant: {Mass: 7.0}\n', 'plant.Mass', 'unknown key (known: M, m, l, g)'),
+    ('mpc: {solver: qpoases}\n', 'mpc.solver', "must be one of ('osqp', 'daqp'), got 'qpoases'"),
+    ('sensing: {ideal: yes please}\n', 'sensing.ideal', "must be true or false, got 'yes please'"),
+    ('wind: {speed: 3.0}\n', 'wind', 'unknown section'),
+])
+def test_a_bad_overlay_value_names_the_overlay_and_the_key(tmp_path, base_config, overlay_text,
+                                                           key, reason):
+    overlay = tmp_path / 'scenario.yaml'
+    overlay.write_text(overlay_text)
+    with pytest.raises(ConfigError) as raised:
+        load_config(base_config, [overlay])
+    assert (raised.value.source, raised.value.key) == (str(overlay), key)
+    assert str(raised.value).startswith(f'{overlay}: {key}: {reason}')
+
+
+@pytest.mark.parametrize('override, key, reason', [
+    ('plant.M=heavy', 'plant.M', "must be a number, got 'heavy'"),
+    ('mpc.max_iterations=2.5', 'mpc.max_iterations', 'must be a whole number, got 2.5'),
+    ('limits.amax=0.1', 'limits.amax', 'unknown key'),
+    ('limits.a_max=-1', 'limits.a_max', 'must be > 0, got -1.0'),
+])
+def test_a_bad_set_names_set_and_the_key(base_config, override, key, reason):
+    with pytest.raises(ConfigError) as raised:
+        load_config(base_config, overrides=[override])
+    assert (raised.value.source, raised.value.key) == ('--set', key)
+    assert raised.value.reason.startswith(reason)
+
+
+def test_a_bad_resolved_file_names_the_file_and_the_key(tmp_path, base_config):
+    text = dump_config(load_config(base_config))
+    resolved = tmp_path / 'config.json'
+    for change, key in ((('"a_max": 0.2', '"a_max": -1'), 'limits.a_max'),
+                        (('"a_max": 0.2', '"a_max": 0.2, "jerk": 1'), 'limits.jerk'),
+                        (('"T": 7.0', '"T": 7.05'), 'task.T')):
+        resolved.write_text(text.replace(*change))
+        with pytest.raises(ConfigError) as raised:
+            read_config(resolved)
+        assert (raised.value.source, raised.value.key) == (str(resolved), key)
 
 
 @pytest.mark.parametrize('scenario, overrides, blamed, other', [

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from crane_core.config import ConfigError
+from crane_core.config import ConfigError, dump_config, load_config
 from crane_ros.parameters import check_parameters_file, NODE_PARAMETERS
 
 CONFIG = Path(__file__).resolve().parents[3] / 'config'
@@ -67,11 +67,12 @@ def test_every_node_is_checked_before_a_run(tmp_path, text, key):
     assert raised.value.key == key and str(path) in str(raised.value)
 
 
-def run_controller_node(*ros_arguments: str) -> subprocess.CompletedProcess:
+def run_controller_node(*ros_arguments: str, config_file: Path = CONFIG / 'crane.yaml'
+                        ) -> subprocess.CompletedProcess:
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     return subprocess.run(
         [sys.executable, '-m', 'crane_ros.controller_node', '--ros-args', *ros_arguments,
-         '-p', f'config_file:={CONFIG / "crane.yaml"}'],
+         '-p', f'config_file:={config_file}'],
         capture_output=True, text=True, env=environment, timeout=60)
 
 
@@ -95,3 +96,17 @@ def test_a_node_refuses_a_command_line_value_out_of_range_in_one_line():
     assert finished.returncode == 2
     assert 'Traceback' not in finished.stderr and 'estimate_timeout' in finished.stderr
     assert finished.stderr.startswith('crane_controller: ')
+
+
+@pytest.mark.parametrize('change, key', [
+    (('"a_max": 0.2', '"a_max": -1.0'), 'limits.a_max'),
+    (('"seed": 1', '"seed": "one"'), 'disturbance.seed'),
+], ids=['out of range', 'wrong type'])
+def test_a_node_given_a_bad_resolved_configuration_names_the_file_and_key_and_exits_2(
+        tmp_path, change, key):
+    resolved = tmp_path / 'config.json'
+    resolved.write_text(dump_config(load_config(CONFIG / 'crane.yaml')).replace(*change))
+    finished = run_controller_node(config_file=resolved)
+    assert finished.returncode == 2
+    assert len(finished.stderr.splitlines()) == 1 and 'Traceback' not in finished.stderr
+    assert finished.stderr.startswith(f'crane_controller: {resolved}: {key}: must be ')
