@@ -12,9 +12,11 @@
 
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- the mcap package (with zstandard and lz4) comes from PyPI: requirements.txt -->
+  <!-- PyPI only (rosdep has no key, nor a -pip one; pinned in requirements.txt): mcap zstandard lz4 -->
 
+  <test_depend>python3-numpy</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- PyPI only, for the tests (no rosdep key; pinned in requirements.txt): rosbags -->
 
   <export>
     <build_type>ament_python</build_type>

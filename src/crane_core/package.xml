@@ -12,8 +12,10 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- PyPI only (rosdep has no key, nor a -pip one; pinned in requirements.txt): osqp daqp -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -20,10 +20,12 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>python3-numpy</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- PyPI only, for the tests (no rosdep key; pinned in requirements.txt): rosbags -->
 
   <export>
     <build_type>ament_python</build_type>
