@@ -37,8 +37,9 @@ from crane_core.config import CraneConfig, PlantParams
 from crane_core.controller import check_reachable, Controller, InfeasibleTaskError
 from crane_core.linear_model import discretize
 from crane_core.lqr import lqr_gain
-from crane_core.mpc_qp import mechanical_energy_form, ShrinkingHorizonQp, SOLVED
+from crane_core.mpc_qp import ShrinkingHorizonQp, SOLVED
 from crane_core.numerics import numeric_errors
+from crane_core.qp_structure import mechanical_energy_form
 
 
 @dataclass(frozen=True)

@@ -1,46 +1,12 @@
-"""The QP of the MPC in sparse form over the whole move, and its solvers (OSQP or DAQP).
+"""The MPC's QP over the whole move in absolute time, and its solvers (OSQP or DAQP).
 
-Variables z: all states x(0..K) = [p - p_d, v, theta, omega] and moves a(1..K) of the move,
-the epigraph s >= |theta(i)| of (26), terminal-miss slacks t (one per terminal condition)
-and slacks sigma_v, sigma_theta of the speed and swing bounds. The dynamics (14) link them
-as equality rows. At instant k the past is pinned by bounds (past moves to what was
-applied, x(k) to the measurement, past dynamics rows released), so the matrices keep their
-shape while the horizon shrinks: each period updates q, l, u and the values of P on the
-speeds, and warm-starts OSQP. With ``mpc.solver: daqp`` the same QP, in the same units, is
-condensed (``qp_condensed``) and solved by DAQP, warm-started from the last active set;
-DAQP solves exactly (no tolerance band), so the OSQP-specific end-game settings below do not
-apply to it, and a hard try it finds infeasible goes soft.
-
-Numerics, each measured (``./crane bench`` prints the outcome):
-
-* Units. Variables: trolley quantities in m, m/s, m/s^2; swing angle, rate and s in units of
-  a_max / g (the swing that full acceleration gives); slacks in units of the terminal
-  tolerances. Rows: in units of the terminal tolerances (1 mm, 1 mm/s, 1 mrad, ...), because
-  OSQP's tolerance is an absolute residual per row: in metres a 1e-5 tolerance lets a
-  dynamics row leak 10 um, which the terminal penalty would otherwise charge. Unscaled, the
-  swing rows sit two decades below the others: cold, the first QP of the nominal move takes
-  OSQP 9425 iterations at 1e-7 and 1450 at 1e-5; scaled, 825 and 300 (``./crane bench``).
-* End game. The map from the last N moves to the terminal state is ill-conditioned (its
-  condition number is 3.3e4 at N = 4, 2.3e3 at N = 8, ``./crane bench``): stopping a swing
-  in 0.4 s takes large, nearly collinear moves. In the last END_GAME_MOVES periods OSQP runs
-  to a looser absolute tolerance with rho reset and then polishes (solves the active set
-  exactly).
-* Terminal conditions are a box |x(K)| <= TERMINAL_BAND tolerances, a thousandth of the
-  terminal tolerances, instead of equalities: the plan then stays feasible under the
-  sub-micrometre mismatch of plant and model, where equalities became infeasible by 2e-8 m.
-* Softening uses one slack per terminal condition in epigraph form (|x(K)| <= band + t,
-  cost penalty * t): split slacks (over - under) let ADMM cancel the pair within its
-  tolerance and lose the penalty. That l1 penalty is exact: the soft solution is the hard
-  one whenever the hard one exists. With no more moves left than terminal conditions, a
-  hard try runs SHORT_HARD_ITERATIONS at most (SQUARE_HARD_ITERATIONS with exactly as many);
-  if it fails there is in general no hard solution to recover (with fewer moves, none; with
-  as many, a unique one that the limits cut off), and l1 on an ill-conditioned map is a
-  degenerate, kinked problem that ADMM crawls on (thousands of iterations), so those last
-  periods use a quadratic penalty on the misses instead (least squares in tolerance units,
-  a tolerance of miss costing 1 % of its l1 penalty), which it solves in a few hundred.
-  With the sensors' noise (``./crane bench --set sensing.ideal=false``), taking the square
-  case in too cut the worst end-game period from 6375 iterations (a hard try to 4000 and an
-  l1 try that failed) to 2400, and left no period unsolved.
+At instant k the past is pinned by bounds (past moves to what was applied, x(k) to the
+measurement, past dynamics rows released), so the matrices keep the shape that
+``qp_structure`` gives them while the horizon shrinks: each period updates q, l, u and the
+values of P on the speeds and warm-starts the solver, OSQP on the sparse QP or DAQP on its
+condensed form (``qp_condensed``). Variables and rows are scaled to the terminal tolerances
+and a_max / g, and OSQP's end game and softening have settings of their own; why, with the
+measurements, is in docs/mpc-numerics.md.
 """
 
 from dataclasses import dataclass, replace
@@ -51,11 +17,12 @@ import osqp
 from scipy import sparse
 
 from crane_core.config import CraneConfig, PlantParams
-from crane_core.linear_model import discretize
-from crane_core.qp_condensed import CondensedHorizon, DaqpSolver
+from crane_core.daqp_solver import DaqpSolver
+from crane_core.qp_condensed import CondensedHorizon
+from crane_core.qp_structure import (constraint_rows, Layout, objective_matrix,
+                                     TERMINAL_CONDITIONS)
 
 SOLVED = ('solved', 'solved inaccurate')
-TERMINAL_CONDITIONS = 4
 TERMINAL_BAND = 1e-3        # hard terminal box, in terminal tolerances
 END_GAME_MOVES = 8
 END_GAME_TOLERANCE = 1e-4   # absolute, in row units, before polishing
@@ -63,9 +30,6 @@ END_GAME_RHO = 0.01
 SHORT_HARD_ITERATIONS = 300  # with fewer moves than conditions, how long the hard try may run
 SQUARE_HARD_ITERATIONS = 1500   # ... with as many (a unique solution, ill-conditioned)
 SHORT_MISS_WEIGHT = 2e-2     # there a miss of one tolerance costs 1 % of its l1 penalty
-# A quadratic slack cost beside the l1 one keeps ADMM off the kink; with this weight (per
-# tolerance, relative to the penalty) the two are equal at a miss of 20 tolerances.
-SLACK_CURVATURE = 1e-1
 MIN_SWING_WEIGHT = 1e-6     # s keeps a cost at alpha = 1 so that it is unique (polishing)
 
 
@@ -106,75 +70,6 @@ class Solution:
     softened: bool
 
 
-class _Layout:
-    """Indices of the variables."""
-
-    def __init__(self, moves: int):
-        self.x = np.arange(4 * (moves + 1)).reshape(moves + 1, 4)       # x(0..K)
-        self.a = 4 * (moves + 1) + np.arange(moves)                     # a(i) at a[i - 1]
-        self.s = 5 * moves + 4
-        self.miss = self.s + 1 + np.arange(TERMINAL_CONDITIONS)
-        self.sigma_v = self.s + 5
-        self.sigma_theta = self.s + 6
-        self.slacks = np.array([*self.miss, self.sigma_v, self.sigma_theta])
-        self.size = self.s + 7
-
-
-class _Rows:
-    """Collects the entries of A row block by row block."""
-
-    def __init__(self):
-        self.rows, self.cols, self.vals, self.count = [], [], [], 0
-
-    def block(self, entries_per_row: list[list[tuple[int, float]]]) -> np.ndarray:
-        first = self.count
-        for entries in entries_per_row:
-            for column, value in entries:
-                self.rows.append(self.count)
-                self.cols.append(column)
-                self.vals.append(value)
-            self.count += 1
-        return np.arange(first, self.count)
-
-
-def mechanical_energy_form(config: CraneConfig) -> np.ndarray:
-    """Q with E_mech = x^T Q x / 2 (+ const), the crane's energy linearized at theta = 0."""
-    p = config.plant
-    q = np.zeros((4, 4))
-    q[1, 1] = p.M + p.m                    # trolley and payload moving together
-    q[1, 3] = q[3, 1] = p.m * p.l          # m l cos(theta) v omega
-    q[3, 3] = p.m * p.l**2                 # payload swinging
-    q[2, 2] = p.m * p.g * p.l              # -m g l cos(theta) ~ m g l theta^2 / 2
-    return q
-
-
-def objective_scale(config: CraneConfig, alpha: float, distance: float) -> float:
-    """Return the scale of J (27) for a rest-to-rest move over ``distance`` in T.
-
-    alpha E_0 + (1 - alpha) theta_0 from the move that accelerates at a_0 = 4 |d| / T^2 over
-    half of T and brakes over the other half: theta_0 = a_0 / g is the swing it holds, E_0 =
-    |d| F_r(v_0) + (M + m) v_0^2 / 2 the work against friction (4) at the mean speed
-    v_0 = |d| / T (Coulomb term at its sign limit) and the kinetic energy at it.
-    """
-    p, f, duration = config.plant, config.friction, config.task.T
-    speed, accel = abs(distance) / duration, 4.0 * abs(distance) / duration**2
-    energy = (abs(distance) * (f.f_r0 + f.k_p * speed + f.k_r * speed**2)
-              + 0.5 * (p.M + p.m) * speed**2)
-    return alpha * energy + (1.0 - alpha) * accel / p.g
-
-
-def smoothing_weight(config: CraneConfig, alpha: float, distance: float) -> float:
-    """Return the weight of sum (a(i) - a(i-1))^2 in the QP [per (m/s^2)^2].
-
-    ``mpc.smoothing_weight`` of J's scale (``objective_scale``), the changes counted in units
-    of a_0 = 4 |d| / T^2: it scales with J, at every alpha and for any crane or task.
-    """
-    accel = 4.0 * abs(distance) / config.task.T**2
-    if accel == 0.0:
-        return 0.0
-    return config.mpc.smoothing_weight * objective_scale(config, alpha, distance) / accel**2
-
-
 class ShrinkingHorizonQp:
     """The fixed-structure QP of one move and the OSQP or DAQP workspace that solves it."""
 
@@ -182,7 +77,7 @@ class ShrinkingHorizonQp:
                  distance: float):
         self.config = config
         self.moves = moves = config.control_moves
-        self.layout = lay = _Layout(moves)
+        self.layout = lay = Layout(moves)
         self.qp_log: list[RecordedQp] | None = None
         self._speed_range = speed_range
         self._alpha = alpha
@@ -191,8 +86,8 @@ class ShrinkingHorizonQp:
         state_units = np.array([tol.position_tolerance, tol.velocity_tolerance,
                                 tol.swing_tolerance,
                                 tol.swing_tolerance * config.plant.natural_frequency])
-        a_rows, row_units = self._constraints(state_units)
-        p_upper = self._objective_matrix()
+        self.rows, a_rows, row_units = constraint_rows(config, lay, state_units)
+        p_upper = objective_matrix(config, lay, alpha, distance)
 
         self._scale = np.ones(lay.size)                    # z = scale * (what OSQP sees)
         swing_unit = config.limits.a_max / config.plant.g
@@ -248,7 +143,7 @@ class ShrinkingHorizonQp:
         """
         reference = self._p_pattern.copy()
         reference.data = self._p_base * self._p_scale
-        horizon = CondensedHorizon(self._a, reference, self.layout.x, self.dynamics_rows)
+        horizon = CondensedHorizon(self._a, reference, self.layout.x, self.rows.dynamics)
         if before is not None:
             horizon.take_patterns(before)
             return horizon
@@ -257,16 +152,6 @@ class ShrinkingHorizonQp:
             low, high = self.bounds(k, state, applied, False)
             horizon.prepare(k, low * self._row_scale, high * self._row_scale)
         return horizon
-
-    @property
-    def variable_scale(self) -> np.ndarray:
-        """Return the unit of each variable: z = variable_scale * (OSQP's variables)."""
-        return self._scale
-
-    @property
-    def row_scale(self) -> np.ndarray:
-        """Return one over each row's unit: OSQP's rows = row_scale * (the rows in SI)."""
-        return self._row_scale
 
     def _scaled(self, a_rows: sparse.csc_matrix) -> sparse.csc_matrix:
         scaled = (sparse.diags(self._row_scale) @ a_rows @ sparse.diags(self._scale)).tocsc()
@@ -289,8 +174,8 @@ class ShrinkingHorizonQp:
         values (building them anew cost 80 ms, most of a period).
         """
         self.config = replace(self.config, plant=plant)
-        a_new = self._scaled(self._constraints(self._state_units)[0])
-        p_new = self._objective_matrix()
+        a_new = self._scaled(constraint_rows(self.config, self.layout, self._state_units)[1])
+        p_new = objective_matrix(self.config, self.layout, self._alpha, self._distance)
         if not (np.array_equal(a_new.indices, self._a.indices)
                 and np.array_equal(p_new.indices, self._p_pattern.indices)):
             raise ValueError('new plant parameters changed the structure of the QP')
@@ -300,98 +185,32 @@ class ShrinkingHorizonQp:
         else:
             self._solver.update(Ax=a_new.data)
 
-    def _constraints(self, state_units: np.ndarray) -> tuple[sparse.csc_matrix, np.ndarray]:
-        """Build A (unscaled) and return it with the unit of each row."""
-        cfg, lay, moves = self.config, self.layout, self.moves
-        g, h = discretize(cfg.plant.l, cfg.plant.g, cfg.timing.t_c)
-        pattern = (np.abs(g) > 0.0) | np.eye(4, dtype=bool)    # fixed for every rope length
-        pattern[2:, 2:] = True
-        rows = _Rows()
-        # (14): x(i) - G x(i-1) - H a(i) = 0, i = 1..K
-        self.dynamics_rows = rows.block([
-            [(lay.x[i, r], 1.0), *((lay.x[i - 1, c], -g[r, c]) for c in range(4)
-                                   if pattern[r, c]), (lay.a[i - 1], -h[r])]
-            for i in range(1, moves + 1) for r in range(4)]).reshape(moves, 4)
-        # every state: pins the past and the measurement
-        self.state_rows = rows.block([[(column, 1.0)] for column in lay.x.ravel()]).reshape(
-            moves + 1, 4)
-        # (29) speed bounds with slack: v + sigma_v >= v_low, v - sigma_v <= v_high
-        self.speed_low_rows = rows.block([[(c, 1.0), (lay.sigma_v, 1.0)] for c in lay.x[:, 1]])
-        self.speed_high_rows = rows.block([[(c, 1.0), (lay.sigma_v, -1.0)] for c in lay.x[:, 1]])
-        # (26) epigraph: theta(i) - s <= 0 and theta(i) + s >= 0
-        self.epigraph_rows = rows.block([
-            [(c, 1.0), (lay.s, sign)] for c in lay.x[:, 2] for sign in (-1.0, 1.0)]).reshape(
-            moves + 1, 2)
-        # (29) |theta| <= theta_max, through s <= theta_max + sigma_theta
-        self.swing_limit_row = rows.block([[(lay.s, 1.0), (lay.sigma_theta, -1.0)]])
-        # (29) terminal: p(K) - p_d, v(K), theta(K) and, from (6), omega(K). (29) writes
-        # theta(K - 1) = 0 for the last one, which stops the swing only if the last move is
-        # zero; Principle 1 (6) asks for theta'(T) = 0, which is what is imposed here.
-        self.terminal_rows = rows.block([[(c, 1.0)] for c in lay.x[moves]])
-        self.terminal_soft_rows = rows.block([
-            [(c, 1.0), (t, sign)] for c, t in zip(lay.x[moves], lay.miss)
-            for sign in (-1.0, 1.0)]).reshape(TERMINAL_CONDITIONS, 2)
-        # (28) the moves, and the slacks
-        self.move_rows = rows.block([[(c, 1.0)] for c in lay.a])
-        self.slack_rows = rows.block([[(c, 1.0)] for c in lay.slacks])
-        a_rows = sparse.csc_matrix((rows.vals, (rows.rows, rows.cols)),
-                                   shape=(rows.count, lay.size))
-        units = np.ones(rows.count)
-        units[self.dynamics_rows] = units[self.state_rows] = state_units
-        units[self.speed_low_rows] = units[self.speed_high_rows] = state_units[1]
-        units[self.epigraph_rows] = units[self.swing_limit_row] = state_units[2]
-        units[self.terminal_rows] = state_units
-        units[self.terminal_soft_rows] = state_units[:, None]
-        units[self.slack_rows[:TERMINAL_CONDITIONS]] = state_units
-        units[self.slack_rows[TERMINAL_CONDITIONS:]] = state_units[1:3]
-        return a_rows, units
-
-    def _objective_matrix(self) -> sparse.csc_matrix:
-        """Build P (upper): speeds (values set per period), E_mech of x(K), move changes."""
-        cfg, lay, moves = self.config, self.layout, self.moves
-        p_full = np.zeros((lay.size, lay.size))
-        p_full[lay.x[:, 1], lay.x[:, 1]] = 1.0        # keeps the pattern; values per period
-        terminal = lay.x[moves]
-        p_full[np.ix_(terminal, terminal)] += self._alpha * mechanical_energy_form(cfg)
-        weight = smoothing_weight(cfg, self._alpha, self._distance)
-        for i in range(moves):   # sum (a(i) - a(i-1))^2 with a(0) = 0, the crane at rest
-            p_full[lay.a[i], lay.a[i]] += 2.0 * weight * (2.0 if i < moves - 1 else 1.0)
-            if i > 0:
-                p_full[lay.a[i], lay.a[i - 1]] = p_full[lay.a[i - 1], lay.a[i]] = -2.0 * weight
-        tol = cfg.metrics
-        p_full[lay.miss, lay.miss] = SLACK_CURVATURE * cfg.mpc.terminal_penalty / np.array(
-            [tol.position_tolerance, tol.velocity_tolerance, tol.swing_tolerance,
-             tol.swing_tolerance * cfg.plant.natural_frequency])
-        upper = sparse.triu(sparse.csc_matrix(p_full), format='csc')
-        upper.sort_indices()
-        return upper
-
     def bounds(self, k: int, state: np.ndarray, applied: np.ndarray,
                soft: bool) -> tuple[np.ndarray, np.ndarray]:
         """Return l and u (unscaled rows) at instant k for the measured relative state."""
         cfg = self.config
         n_rows = self._a.shape[0]
         low, high = np.full(n_rows, -np.inf), np.full(n_rows, np.inf)
-        low[self.dynamics_rows[k:]] = high[self.dynamics_rows[k:]] = 0.0   # future dynamics
-        low[self.state_rows[:k]] = high[self.state_rows[:k]] = 0.0         # past: pinned
-        low[self.state_rows[k]] = high[self.state_rows[k]] = state          # measurement
+        low[self.rows.dynamics[k:]] = high[self.rows.dynamics[k:]] = 0.0   # future dynamics
+        low[self.rows.state[:k]] = high[self.rows.state[:k]] = 0.0         # past: pinned
+        low[self.rows.state[k]] = high[self.rows.state[k]] = state          # measurement
         v_low, v_high = self._speed_range
-        low[self.speed_low_rows[k + 1:-1]] = v_low       # v(K) = 0 is a terminal condition
-        high[self.speed_high_rows[k + 1:-1]] = v_high
-        high[self.epigraph_rows[k + 1:, 0]] = 0.0
-        low[self.epigraph_rows[k + 1:, 1]] = 0.0
-        high[self.swing_limit_row] = cfg.limits.theta_max
-        band = TERMINAL_BAND / self._row_scale[self.terminal_rows]
+        low[self.rows.speed_low[k + 1:-1]] = v_low       # v(K) = 0 is a terminal condition
+        high[self.rows.speed_high[k + 1:-1]] = v_high
+        high[self.rows.epigraph[k + 1:, 0]] = 0.0
+        low[self.rows.epigraph[k + 1:, 1]] = 0.0
+        high[self.rows.swing_limit] = cfg.limits.theta_max
+        band = TERMINAL_BAND / self._row_scale[self.rows.terminal]
         if soft:
-            high[self.terminal_soft_rows[:, 0]] = band
-            low[self.terminal_soft_rows[:, 1]] = -band
+            high[self.rows.terminal_soft[:, 0]] = band
+            low[self.rows.terminal_soft[:, 1]] = -band
         else:
-            low[self.terminal_rows], high[self.terminal_rows] = -band, band
-        low[self.move_rows[:k]] = high[self.move_rows[:k]] = applied[:k]
-        low[self.move_rows[k:]] = -cfg.limits.a_max
-        high[self.move_rows[k:]] = cfg.limits.a_max
-        low[self.slack_rows] = 0.0
-        high[self.slack_rows] = np.inf if soft else 0.0
+            low[self.rows.terminal], high[self.rows.terminal] = -band, band
+        low[self.rows.move[:k]] = high[self.rows.move[:k]] = applied[:k]
+        low[self.rows.move[k:]] = -cfg.limits.a_max
+        high[self.rows.move[k:]] = cfg.limits.a_max
+        low[self.rows.slack] = 0.0
+        high[self.rows.slack] = np.inf if soft else 0.0
         return low, high
 
     def energy_terms(self, k: int, reference_speed: np.ndarray, friction_power):
@@ -416,8 +235,8 @@ class ShrinkingHorizonQp:
         """Solve the period's QP with at most ``iteration_bound`` solver iterations."""
         moves_left = self.moves - k
         if soft and moves_left <= TERMINAL_CONDITIONS:
-            # No more moves than terminal conditions: least squares on the misses (see the
-            # module docstring); no l1 term.
+            # No more moves than terminal conditions: least squares on the misses
+            # (docs/mpc-numerics.md, "Softening"); no l1 term.
             p_data, q = p_data.copy(), q.copy()
             p_data[self._miss_p_index] = (SHORT_MISS_WEIGHT * self.config.mpc.terminal_penalty
                                           / self._state_units)

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from crane_core.config import load_config
+from crane_core.daqp_solver import DaqpSolver
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import SOLVED
-from crane_core.qp_condensed import DaqpSolver, REGULARIZATION
+from crane_core.qp_condensed import REGULARIZATION
 from crane_core.simulation import simulate
 
 
@@ -22,7 +23,7 @@ def recorded(base_config):
 
 def period_of(mpc, qp):
     """Return k of a recorded QP: the number of moves it pins."""
-    rows = mpc.qp.move_rows
+    rows = mpc.qp.rows.move
     return int(np.sum(qp.low[rows] == qp.high[rows]))
 
 
@@ -97,7 +98,7 @@ def test_a_warm_start_from_the_optimal_active_set_shortens_the_search(recorded):
 def test_an_unreachable_hard_qp_is_reported_infeasible(recorded):
     qp = recorded.qp.qp_log[0]
     low, high = qp.low.copy(), qp.high.copy()
-    row = recorded.qp.state_rows[0, 1]          # v(0): 10 m/s cannot be stopped in T at a_max
+    row = recorded.qp.rows.state[0, 1]          # v(0): 10 m/s cannot be stopped in T at a_max
     low[row] = high[row] = 10.0 * recorded.qp.row_scale[row]
     result = DaqpSolver(recorded.qp.condensed_horizon(), 1e-6).solve(
         0, qp.p_upper.data, qp.q, low, high, 1000)
