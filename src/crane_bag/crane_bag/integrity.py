@@ -12,8 +12,6 @@ the chunks after the damage are still found. The records of the intact chunks go
 ``keep`` in file order: that is how the recovery copies them.
 """
 
-from dataclasses import dataclass, field
-import io
 import mmap
 import os
 from pathlib import Path
@@ -21,131 +19,16 @@ import struct
 from typing import Callable
 import zlib
 
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, McapRecord, Message, MessageIndex, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
+from mcap.records import Channel, McapRecord, Message, MessageIndex, Metadata, Schema
 from mcap.summary import Summary
-import zstandard
 
-from crane_bag.metadata import CUSTOM_DATA_RECORD, FileSummary, topic_summaries
-
-MAGIC = b'\x89MCAP0\r\n'
-RECORD_START = struct.Struct('<BQ')                  # opcode, length of what follows
-FOOTER = struct.Struct('<BQQQI')       # ... summary start, summary offset start, summary CRC
-FOOTER_LENGTH = 20
-KNOWN_OPCODES = frozenset(Opcode)
-FIRST_PRIVATE_OPCODE = 0x80            # a writer's own records: skipped, as the format says
-LARGEST_CHUNK = 1 << 32                # a larger uncompressed size is a damaged field
-# what decoding damaged bytes raises: mcap's own errors, a bad string or CRC (ValueError),
-# a short field, lz4 (RuntimeError), zstd, or an absurd size
-UNREADABLE = (McapError, ValueError, struct.error, RuntimeError, MemoryError,
-              zstandard.ZstdError)
-_RECORD_READERS = {Opcode.CHUNK: Chunk.read, Opcode.SCHEMA: Schema.read,
-                   Opcode.CHANNEL: Channel.read, Opcode.METADATA: Metadata.read,
-                   Opcode.MESSAGE_INDEX: MessageIndex.read}
-
-
-@dataclass
-class LostChunk:
-    offset: int
-    reason: str                       # 'CRC mismatch', 'cut off at byte N', ...
-    messages: int | None = None       # from its message index records, where readable
-
-
-@dataclass
-class FileScan:
-    """What one MCAP file holds, read chunk by chunk, and what is wrong with it."""
-
-    path: Path
-    size: int = 0
-    problems: list[str] = field(default_factory=list)   # what is wrong, as found
-    closed: bool = False              # a footer and a summary whose CRC holds
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    counts: dict[int, int] = field(default_factory=dict)   # messages read, per channel id
-    custom_data: dict[str, str] = field(default_factory=dict)
-    start_ns: int = 0
-    end_ns: int = 0
-    chunks: list[int] = field(default_factory=list)         # offsets of the intact chunks
-    lost_chunks: list[LostChunk] = field(default_factory=list)
-    orphans: int = 0                  # messages whose channel record was in a lost chunk
-    summary_count: int | None = None  # the messages a closed file's summary counts
-    truncated_at: int | None = None   # the size of a file cut off before its end
-
-    @property
-    def message_count(self) -> int:
-        return sum(self.counts.values())
-
-    def summary(self) -> FileSummary:
-        """Return the file's topics, counts and times as read (not as its summary says)."""
-        return FileSummary(self.path, self.start_ns, self.end_ns, self.message_count,
-                           topic_summaries(self.channels, self.schemas, self.counts),
-                           dict(self.custom_data))
-
-
-def _name(opcode: int) -> str:
-    """Say which record an opcode starts: 'chunk', 'message index', ..."""
-    try:
-        return Opcode(opcode).name.lower().replace('_', ' ')
-    except ValueError:
-        return f'opcode {opcode:#04x}'
-
-
-class DamagedLength(Exception):
-    """A record whose length disagrees with its own fields: where the next one starts is lost."""
-
-
-def _read_record(opcode: int, body: bytes) -> McapRecord | None:
-    """Parse a chunk, schema, channel, message, metadata or message index record's body.
-
-    None for the records that a scan skips; DamagedLength if the fields do not fill the
-    body exactly (a message fills any body).
-    """
-    stream = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(body))
-    reader = _RECORD_READERS.get(opcode)
-    record = reader(stream) if reader else None
-    if record is not None and stream.count != len(body):
-        raise DamagedLength(f'{_name(opcode)} fields of {stream.count} bytes in a record '
-                            f'of {len(body)}')
-    return record
-
-
-def _decode_chunk(body: bytes) -> tuple[list[tuple[int, McapRecord]] | None, str]:
-    """Decompress a chunk record's body and check its CRC.
-
-    Return its records, each with its offset in the uncompressed records (what a message
-    index points at), or None and why they cannot be read. DamagedLength if the chunk's
-    fields do not fill the record.
-    """
-    try:
-        chunk = _read_record(Opcode.CHUNK, body)
-    except UNREADABLE as error:                     # its fields run past the record
-        raise DamagedLength(f'chunk fields unreadable ({error})') from None
-    try:
-        if chunk.uncompressed_size > LARGEST_CHUNK:
-            return None, f'impossible uncompressed size {chunk.uncompressed_size}'
-        stream, length = get_chunk_data_stream(chunk, validate_crc=True)
-        records = []
-        while stream.count < length:
-            offset = stream.count
-            opcode, size = stream.read1(), stream.read8()
-            record = _read_record(opcode, stream.read(size))
-            if record is not None:
-                records.append((offset, record))
-        if stream.count != length:
-            raise McapError(f'its last record runs {stream.count - length} bytes past its end')
-        return records, ''
-    except DamagedLength as error:                 # within the chunk: its content
-        return None, f'cannot be parsed ({error})'
-    except CRCValidationError:
-        return None, 'CRC mismatch'
-    except UNREADABLE as error:
-        return None, f'cannot be decompressed or parsed ({error or type(error).__name__})'
+from crane_bag.mcap_records import (DamagedLength, decode_chunk, FileScan, FIRST_PRIVATE_OPCODE,
+                                    FOOTER, FOOTER_LENGTH, KNOWN_OPCODES,
+                                    LostChunk, MAGIC, read_record, record_name, RECORD_START,
+                                    UNREADABLE)
+from crane_bag.metadata import CUSTOM_DATA_RECORD
 
 
 class _Walk:
@@ -255,10 +138,10 @@ class _Walk:
         size = len(self.data)
         if not self.scan.closed and opcode in KNOWN_OPCODES \
                 and position + RECORD_START.size + length > size:
-            self._truncated(f'inside the {_name(opcode)} record at offset {position}')
+            self._truncated(f'inside the {record_name(opcode)} record at offset {position}')
             reason = f'cut off at byte {size}'
         else:
-            self._problem(f'unreadable record at offset {position} ({_name(opcode)}, length '
+            self._problem(f'unreadable record at offset {position} ({record_name(opcode)}, length '
                           f'{length}): its bytes are damaged')
             reason = 'its length is damaged'
         if opcode == Opcode.CHUNK:
@@ -277,7 +160,7 @@ class _Walk:
             end = position + RECORD_START.size + length
             if end <= self.data_end:
                 try:
-                    if _decode_chunk(self.data[position + RECORD_START.size:end])[0]:
+                    if decode_chunk(self.data[position + RECORD_START.size:end])[0]:
                         return position
                 except DamagedLength:
                     pass                           # not a chunk's start
@@ -294,9 +177,9 @@ class _Walk:
             self._take_chunk(body, position)
             return
         try:
-            record = _read_record(opcode, body)
+            record = read_record(opcode, body)
         except UNREADABLE:
-            self._problem(f'unreadable {_name(opcode)} record at offset {position}')
+            self._problem(f'unreadable {record_name(opcode)} record at offset {position}')
             return
         if isinstance(record, MessageIndex):
             self._check_message_index(record, position)
@@ -304,7 +187,7 @@ class _Walk:
             self._take(record)
 
     def _take_chunk(self, body: bytes, position: int) -> None:
-        records, reason = _decode_chunk(body)
+        records, reason = decode_chunk(body)
         if records is None:
             self.last_chunk = LostChunk(position, reason)
             self.scan.lost_chunks.append(self.last_chunk)

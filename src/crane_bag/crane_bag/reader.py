@@ -13,7 +13,8 @@ from typing import Iterator
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from crane_bag.integrity import FileScan, scan
+from crane_bag.integrity import scan
+from crane_bag.mcap_records import FileScan
 from crane_bag.metadata import (bag_information, BagError, file_counts, file_index,
                                 load_metadata, METADATA_FILE, topic_counts)
 from crane_bag.recovery import recovered_directory

@@ -19,7 +19,8 @@ import shutil
 from mcap.records import Channel, McapRecord, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from crane_bag.integrity import FileScan, LostChunk, scan
+from crane_bag.integrity import scan
+from crane_bag.mcap_records import FileScan, LostChunk
 from crane_bag.metadata import (bag_files, bag_information, BagError, file_counts,
                                 file_index, load_metadata, summarize, write_metadata)
 
