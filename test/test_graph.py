@@ -66,7 +66,7 @@ def test_a_later_move_is_the_batch_run_from_where_the_last_one_ended(graph, shor
     back = running.config
     assert_batch_metrics(metrics, back, simulate(back, make_controller('profile', back),
                                                  start_state=tuple(trajectory.state[0])))
-    assert metrics['arrival_time_s'] is not None
+    assert metrics['arrival_time_s'] <= back.task.T      # back at the start by T
 
 
 def test_stopping_in_the_middle_of_a_move_stops_every_node_cleanly(graph, short_move, tmp_path):

@@ -93,7 +93,7 @@ def missing_keys(package: str, part: str, available: set[str]) -> list[str]:
             problems.append(f'{path.relative_to(ROOT)} imports {name}: add it to IMPORT_KEYS')
         elif (name if key == PYPI else key) not in available:
             problems.append(f'{package}/package.xml: {path.relative_to(ROOT)} imports {name}, '
-                            + (f'name it in a "PyPI only" comment' if key == PYPI
+                            + ('name it in a "PyPI only" comment' if key == PYPI
                                else f'declare {key}'))
     return problems
 

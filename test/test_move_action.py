@@ -14,6 +14,7 @@ import pytest
 from crane_bringup.move_command import move
 from crane_bringup.orchestrate import GraphError
 from crane_core.metrics import METRIC_KEYS
+from crane_ros.controller_goals import CANCELLED
 
 WAIT_S = 30.0
 
@@ -116,7 +117,7 @@ def test_a_realtime_goal_starts_at_the_instant_it_asks_for_and_not_in_the_past(
 
 
 def test_crane_move_sends_the_goal_shows_progress_and_succeeds(graph, short_move):
-    _, running = graph(*short_move, mode='realtime')
+    config, running = graph(*short_move, mode='realtime')
     with running:
         running.wait_connected()                        # its domain is this process's now
         out, err = io.StringIO(), io.StringIO()
@@ -125,7 +126,10 @@ def test_crane_move_sends_the_goal_shows_progress_and_succeeds(graph, short_move
         status_refused = move(5.0, 7.0, out=io.StringIO(), err=refused)
         state = running.monitor.latest_state()
     assert status == 0, err.getvalue()
-    assert 'crane: done: arrived' in out.getvalue() and 'terminal_met' in out.getvalue()
+    printed = dict(line.split(maxsplit=1) for line in out.getvalue().splitlines()
+                   if line.startswith('  '))
+    assert abs(float(printed['final_position_m']) - 0.2) <= config.metrics.goal_position_tolerance
+    assert set(METRIC_KEYS) <= set(printed)                # every metric, with its value
     progress = err.getvalue().splitlines()
     assert len(progress) >= 3 and all(line.startswith('[') for line in progress)
     assert '\r' not in err.getvalue() and '\x1b' not in err.getvalue()   # not a terminal
@@ -150,7 +154,7 @@ def test_ctrl_c_of_crane_move_cancels_and_waits_for_rest(graph, short_move):
             client.kill()
         state = monitor.latest_state()
     assert client.returncode == 130, err
-    assert 'cancelling' in err and 'cancelled by the client' in err
+    assert CANCELLED in err                          # the controller's reason, relayed
     assert abs(state[1]) <= config.metrics.velocity_tolerance
 
 

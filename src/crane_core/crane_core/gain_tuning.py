@@ -6,10 +6,11 @@ law's gains are chosen for the fastest arrival on the nominal task (|p - p_d| <=
 ``SWING_FRACTION`` of theta_max over the whole run, half of the limit so that the disturbed
 cases keep a margin. The search is Nelder-Mead over the logarithms of the gains from fixed
 starting gains and a fixed number of closed-loop runs, so it is deterministic: the same
-configuration gives the same gains. Each run lasts T + ``HOLD`` s; a run that does not arrive
-in it costs the whole run plus its final distance from p_d (in mm, as seconds), and a swing
-beyond the bound costs ``SWING_PENALTY`` s per theta_max of excess. ``./crane tune`` runs it
-with ``sensing.ideal`` (the true state fed back, as in the paper and ``./crane reproduce``).
+configuration gives the same gains. Each run lasts T + ``metrics.BASELINE_HOLD_S``; a run
+that does not arrive in it costs the whole run plus its final distance from p_d (in mm, as
+seconds), and a swing beyond the bound costs ``SWING_PENALTY`` s per theta_max of excess.
+``./crane tune`` runs it with ``sensing.ideal`` (the true state fed back, as in the paper and
+``./crane reproduce``).
 
 (33) and (34) are unchanged when all four of their gains are scaled together, so one gain of
 each is held at its configured value: k_v of (33), k_E of (34).
@@ -22,12 +23,11 @@ import numpy as np
 from scipy import optimize
 
 from crane_core.config import CraneConfig
-from crane_core.metrics import arrival_time
+from crane_core.metrics import arrival_time, BASELINE_HOLD_S
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
 
 SWING_FRACTION = 0.5
-HOLD = 13.0                     # [s] after T
 SWING_PENALTY = 100.0           # [s per theta_max]
 RUNS = 40                       # closed-loop runs per law
 TUNED_GAINS = {
@@ -47,7 +47,8 @@ def with_gains(config: CraneConfig, gains: dict[str, float]) -> CraneConfig:
 def cost(config: CraneConfig, law: str, gains: dict[str, float]) -> float:
     """Return the tuning cost [s] of one closed-loop run of ``law`` with ``gains``."""
     run_config = with_gains(config, gains)
-    run_config = replace(run_config, metrics=replace(run_config.metrics, hold_window=HOLD))
+    run_config = replace(run_config,
+                         metrics=replace(run_config.metrics, hold_window=BASELINE_HOLD_S))
     trajectory = simulate(run_config, make_controller(law, run_config))
     state = trajectory.state
     if not np.all(np.isfinite(state)):

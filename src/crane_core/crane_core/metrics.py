@@ -98,6 +98,10 @@ def partial_metrics(trajectory: Trajectory, config: CraneConfig, alpha: float) -
 
 
 IDLE_HISTORY = 10_000      # samples kept between moves
+# The baselines settle after T (the paper's settling times t_s reach 14.1 s, T + 7.1 s on its
+# nominal task): their runs, in ./crane reproduce and ./crane tune, are held this long after T
+# instead of metrics.hold_window, so that each settles within the run it is measured on.
+BASELINE_HOLD_S = 13.0
 
 
 class MoveMetrics:

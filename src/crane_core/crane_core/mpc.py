@@ -4,27 +4,9 @@ At each control instant k the problem (27) under (29) over the remaining moves [
 solved from the measured state and the first move is applied: a shrinking horizon. The QP
 and its numerics are in ``mpc_qp``; this module poses the problem and runs the move.
 
-How the paper's problem is posed (it leaves this open):
-
-* Energy (25). By the work-energy theorem the actuating work over [k, K) equals the change of
-  the crane's mechanical energy plus what friction dissipates:
-  sum F_a v t_c = E_mech(x(K)) - E_mech(x(k)) + integral F_r(v) v dt, with F_a from (10)
-  and (12). E_mech is a quadratic form of the state (linearized at theta = 0). The
-  dissipation F_r(v) v of (4) is not convex: tanh makes it concave above v ~ xi. The MPC
-  plans with tanh(v / xi) at its limit sign(v), which is convex (``friction_power``), and
-  expands the k_r |v|^3 term around the previous plan's speeds (sequential convexification:
-  rounds until the plan settles at the start of a move, one round per period after that, a
-  real-time iteration). ``./crane reproduce`` reports the planned against the spent energy.
-* Max swing (26) through an epigraph variable; J = alpha E + (1 - alpha) max |theta| (27).
-* A penalty on changes of acceleration keeps the commands ones a drive can follow: the
-  optimum of (27) alone chatters between moves that cost the same. Its weight is
-  ``mpc.smoothing_weight`` of J's own scale at the move's alpha (``mpc_qp.smoothing_weight``),
-  so that it stays small beside J at alpha = 0 as at alpha = 1; ``./crane reproduce`` prints
-  what it costs.
-* Constraints (29) are hard while they can be met. When a hard solve fails (few moves left,
-  a disturbance, model error), slacks open with penalties (``mpc_qp`` says which): a command
-  always exists, and a period whose slacks opened is reported as softened.
-* After T the controller holds the crane at p_d with zero swing: a discrete LQR on (14).
+How the paper's problem is posed where it leaves it open (energy by the work-energy theorem,
+the max swing through an epigraph, a smoothing penalty, softened terminal constraints, the
+LQR hold after T), and what was measured for each choice: docs/mpc-numerics.md.
 """
 
 from dataclasses import dataclass, replace
@@ -72,10 +54,16 @@ def friction_power(velocity: np.ndarray, config: CraneConfig):
     return value, slope, curvature
 
 
+# The hold's LQR weights by Bryson's rule: 1 / (the deviation that costs as much as a command
+# of 1 m/s^2)^2, that is 0.1 m, 0.32 m/s, 0.1 rad and 1 rad/s (docs/mpc-numerics.md)
+HOLD_STATE_WEIGHTS = np.diag([100.0, 10.0, 100.0, 1.0])    # x = [p - p_d, v, theta, omega]
+HOLD_INPUT_WEIGHT = np.eye(1)                               # [1 / (m/s^2)^2]
+
+
 def hold_gain(config: CraneConfig) -> np.ndarray:
     """LQR gain on (14) at t_c that holds x = [p - p_d, v, theta, omega] at zero."""
     g, h = discretize(config.plant.l, config.plant.g, config.timing.t_c)
-    return lqr_gain(g, h[:, None], np.diag([100.0, 10.0, 100.0, 1.0]), np.eye(1))
+    return lqr_gain(g, h[:, None], HOLD_STATE_WEIGHTS, HOLD_INPUT_WEIGHT)
 
 
 class EnergySwingMpc(Controller):

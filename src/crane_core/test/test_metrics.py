@@ -106,7 +106,8 @@ def test_a_move_announced_before_its_first_instant_is_measured(load):
     assert metrics.start(200, config, 0.01)
     end = metrics.end_sample
     results = [metrics.add(n, (0.0,) * 4, 0.0) for n in range(1, end + 1)]
-    assert all(r is None for r in results[:-1]) and results[-1] is not None
+    assert all(r is None for r in results[:-1])
+    assert (results[-1]['final_position_m'], results[-1]['energy_J']) == (0.0, 0.0)   # at rest
     assert not MoveMetrics().start(IDLE_HISTORY + 1, config, 0.01)    # too far ahead
 
 

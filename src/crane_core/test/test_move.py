@@ -62,7 +62,8 @@ def test_the_supervisor_trips_beyond_trip_factor_times_the_limits(config):
     assert supervisor.fault((0.0, limits.v_max, limits.theta_max, 0.0)) is None
     assert 'v_max' in supervisor.fault((0.0, -1.11 * limits.v_max, 0.0, 0.0))
     assert 'theta_max' in supervisor.fault((0.0, 0.0, 1.11 * limits.theta_max, 0.0))
-    assert supervisor.fault((0.0, math.nan, 0.0, 0.0)) is not None
+    assert 'v_max' in supervisor.fault((0.0, math.nan, 0.0, 0.0))            # not finite
+    assert 'theta_max' in supervisor.fault((0.0, 0.0, math.inf, 0.0))
 
 
 def test_a_push_beyond_the_limits_stops_the_move_and_brakes_within_a_max(load):
@@ -156,7 +157,8 @@ def test_a_move_from_a_slowly_moving_swinging_crane_arrives(load, name):
     config = load('task.p_d=0.2', 'task.T=3', 'metrics.residual_window=1',
                   'metrics.hold_window=0.5')
     run = simulate(config, make_controller(name, config), start_state=(0.0, -4e-4, 3e-3, 0.0))
-    assert compute_metrics(run, config, config.mpc.alpha)['arrival_time_s'] is not None
+    arrival = compute_metrics(run, config, config.mpc.alpha)['arrival_time_s']
+    assert arrival is not None and arrival <= config.task.T      # 2.93-3.00 s here
 
 
 class Recording(Controller):
