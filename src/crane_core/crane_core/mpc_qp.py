@@ -1,12 +1,9 @@
 """The MPC's QP over the whole move in absolute time, and its solvers (OSQP or DAQP).
 
-At instant k the past is pinned by bounds (past moves to what was applied, x(k) to the
-measurement, past dynamics rows released), so the matrices keep the shape that
-``qp_structure`` gives them while the horizon shrinks: each period updates q, l, u and the
-values of P on the speeds and warm-starts the solver, OSQP on the sparse QP or DAQP on its
-condensed form (``qp_condensed``). Variables and rows are scaled to the terminal tolerances
-and a_max / g, and OSQP's end game and softening have settings of their own; why, with the
-measurements, is in docs/mpc-numerics.md.
+The past is pinned by bounds, so the matrices keep the shape ``qp_structure`` gives them while
+the horizon shrinks: each period updates bounds and P's speed values and warm-starts OSQP on
+the sparse QP or DAQP on its condensed form. Scaling, end game and softening, with the
+measurements behind them: docs/mpc-numerics.md.
 """
 
 from dataclasses import dataclass, replace
@@ -36,9 +33,8 @@ MIN_SWING_WEIGHT = 1e-6     # s keeps a cost at alpha = 1 so that it is unique (
 def solve_passing_interrupts(solver: osqp.OSQP):
     """Solve, and pass on a SIGINT that arrived while OSQP iterated.
 
-    OSQP catches SIGINT during a solve (its Ctrl-C listener) and returns "interrupted"; the
-    process's own handler never sees the signal. Raising it again lets that handler run: a
-    KeyboardInterrupt by default, a node's stop flag in a node.
+    OSQP catches SIGINT during a solve and returns "interrupted"; raised again, the signal
+    reaches the process's own handler (a KeyboardInterrupt, or a node's stop flag).
     """
     result = solver.solve(raise_error=False)
     if result.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
@@ -125,8 +121,7 @@ class ShrinkingHorizonQp:
         n_rows = self._a.shape[0]
         scaled_p = p_upper.copy()
         scaled_p.data = scaled_p.data * self._p_scale
-        # OSQP keeps the matrices it is given and overwrites their data on update: give it a
-        # copy, so that the A of recorded QPs stays the one they were solved with
+        # a copy: OSQP overwrites the data of A on update, and recorded QPs keep theirs
         self._solver.setup(scaled_p, self._q_base * self._scale, self._a.copy(),
                            np.full(n_rows, -np.inf), np.full(n_rows, np.inf),
                            eps_abs=config.mpc.tolerance, eps_rel=config.mpc.tolerance,
@@ -152,6 +147,16 @@ class ShrinkingHorizonQp:
             low, high = self.bounds(k, state, applied, False)
             horizon.prepare(k, low * self._row_scale, high * self._row_scale)
         return horizon
+
+    @property
+    def variable_scale(self) -> np.ndarray:
+        """Return the unit of each variable: z = variable_scale * (OSQP's variables)."""
+        return self._scale
+
+    @property
+    def row_scale(self) -> np.ndarray:
+        """Return one over each row's unit: OSQP's rows = row_scale * (the rows in SI)."""
+        return self._row_scale
 
     def _scaled(self, a_rows: sparse.csc_matrix) -> sparse.csc_matrix:
         scaled = (sparse.diags(self._row_scale) @ a_rows @ sparse.diags(self._scale)).tocsc()
