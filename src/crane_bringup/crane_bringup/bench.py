@@ -7,6 +7,7 @@ and by J against a run with a generous bound.
 """
 
 from dataclasses import replace
+from itertools import product
 import time as clock
 from typing import Callable
 
@@ -14,6 +15,8 @@ import clarabel
 import numpy as np
 from scipy import sparse
 
+from crane_bringup.progress import bar
+from crane_bringup.tables import plain
 from crane_core.config import CraneConfig, MPC_SOLVERS
 from crane_core.metrics import compute_metrics
 from crane_core.mpc import EnergySwingMpc
@@ -74,31 +77,30 @@ def run(load: Callable[[str], CraneConfig], scenarios=SCENARIOS, alphas=ALPHAS) 
     gaps, failures = [], [0, 0]    # Clarabel: not solved, of which the MPC's solver solved
     per_case = []
     configured = load(scenarios[0]).mpc.solver
-    for scenario in scenarios:
-        for alpha in alphas:
-            first = {name: len(values) for name, values in times.items()}
-            config = load(scenario)
-            for solver in MPC_SOLVERS:
-                if solver != configured:
-                    other = replace(config, mpc=replace(config.mpc, solver=solver))
-                    times[solver] += [r.solve_time_s
-                                      for r in closed_loop(other, alpha, record=False)[1]]
-            mpc, periods, j = closed_loop(config, alpha, record=True)
-            times[configured] += [r.solve_time_s for r in periods]
-            iterations += [r.iterations for r in periods]
-            not_solved += sum(r.status not in SOLVED for r in periods)
-            softened += sum(r.softened for r in periods)
-            case_bound = sum(r.bound_reached for r in periods)
-            bound_reached += case_bound
-            for qp in mpc.qp.qp_log:
-                objective, status, seconds = clarabel_solve(qp)
-                times['clarabel'].append(seconds)
-                compare(gaps, failures, qp, objective, status == 'Solved')
-            per_case.append({'scenario': scenario, 'alpha': alpha,
-                             **{name: distribution(values[first[name]:])
-                                for name, values in times.items()},
-                             'iterations_max': int(np.max(iterations[first[configured]:])),
-                             'bound_reached': case_bound, **bound_cost(config, alpha, j)})
+    for scenario, alpha in bar(list(product(scenarios, alphas)), 'bench', unit='case'):
+        first = {name: len(values) for name, values in times.items()}
+        config = load(scenario)
+        for solver in MPC_SOLVERS:
+            if solver != configured:
+                other = replace(config, mpc=replace(config.mpc, solver=solver))
+                times[solver] += [r.solve_time_s
+                                  for r in closed_loop(other, alpha, record=False)[1]]
+        mpc, periods, j = closed_loop(config, alpha, record=True)
+        times[configured] += [r.solve_time_s for r in periods]
+        iterations += [r.iterations for r in periods]
+        not_solved += sum(r.status not in SOLVED for r in periods)
+        softened += sum(r.softened for r in periods)
+        case_bound = sum(r.bound_reached for r in periods)
+        bound_reached += case_bound
+        for qp in mpc.qp.qp_log:
+            objective, status, seconds = clarabel_solve(qp)
+            times['clarabel'].append(seconds)
+            compare(gaps, failures, qp, objective, status == 'Solved')
+        per_case.append({'scenario': scenario, 'alpha': alpha,
+                         **{name: distribution(values[first[name]:])
+                            for name, values in times.items()},
+                         'iterations_max': int(np.max(iterations[first[configured]:])),
+                         'bound_reached': case_bound, **bound_cost(config, alpha, j)})
     return {
         'solver': configured,
         'periods': len(times[configured]),
@@ -134,45 +136,42 @@ def gap_summary(gaps: list[float]) -> dict:
 
 def format_report(result: dict) -> str:
     osqp, loop, configured = result['osqp'], result['loop'], result['solver']
-    lines = [f'{result["periods"]} control periods ({result["qps"]} QPs) over '
-             f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period of each MPC solver '
-             f'in the loop (DAQP: with its condensing), Clarabel per QP of the {configured} '
-             f'runs (mpc.solver: {configured}):',
-             f'  {"solver":<9} {"median ms":>10} {"p99 ms":>10} {"max ms":>10}'
-             f'   {"ratio to OSQP (median, p99, max)":>34}']
-    for name in SOLVERS:
-        numbers = result[name]
-        lines.append(f'  {name:<9} {numbers["median_ms"]:>10.3f} {numbers["p99_ms"]:>10.3f} '
-                     f'{numbers["max_ms"]:>10.3f}   ' + ' '.join(
-                         f'{numbers[key] / osqp[key]:>10.2f}'
-                         for key in ('median_ms', 'p99_ms', 'max_ms')))
+    keys = ('median_ms', 'p99_ms', 'max_ms')
+    solvers = plain(('solver', 'median ms', 'p99 ms', 'max ms', 'ratio to OSQP: median',
+                     'p99', 'max'),
+                    [(name, *(result[name][key] for key in keys),
+                      *(result[name][key] / osqp[key] for key in keys)) for name in SOLVERS],
+                    formats=('', *['.3f'] * 3, *['.2f'] * 3))
+    cases = plain(('scenario', 'alpha', *(f'{name} median/max ms' for name in SOLVERS),
+                   'max iter', 'bound hit', 'J', 'J generous', 'cost'),
+                  [(case['scenario'], case['alpha'],
+                    *(f'{case[name]["median_ms"]:.3f}/{case[name]["max_ms"]:.2f}'
+                      for name in SOLVERS), case['iterations_max'], case['bound_reached'],
+                    case['J'], case['J_generous'], case['J_cost'])
+                   for case in result['per_case']],
+                  formats=('', 'g', '', '', '', 'd', 'd', '.5f', '.5f', '.1e'))
     gap = result['objective_gap']
-    lines += [f'{configured} iterations per period: median {loop["iterations_median"]:.0f}, '
-              f'max {loop["iterations_max"]}; periods not solved: {loop["periods_not_solved"]}, '
-              f'softened: {loop["periods_softened"]}, reached the bound of '
-              f'{result["period_iterations"]} iterations: {loop["periods_bound_reached"]}',
-              f'objective, {configured} against clarabel: median relative gap '
-              f'{gap["median"]:.1e}, max {gap["max"]:.1e}, QPs over 1e-3: '
-              f'{gap["qps_over_1e-3"]}; QPs clarabel did not solve: '
-              f'{result["clarabel"]["qps_not_solved"]}, of which {configured} solved '
-              f'{result["clarabel"]["qps_not_solved_but_solved"]}']
-    lines.append('formulation: condition number of the map from the last N moves to x(K): '
-                 + ', '.join(f'N = {n}: {c:.3g}' for n, c in result['terminal_map_condition']
-                             .items()))
-    lines.append('OSQP iterations, cold, first QP of the nominal move: ' + ', '.join(
-        f'{name}: {iterations} ({status})' for name, (iterations, status)
-        in result['scaling_effect'].items()))
-    lines += [f'per case: median / max ms of each solver; {configured} iterations; the bound: '
-              'periods that reached it, J with it and with a generous one',
-              f'  {"scenario":<12} {"alpha":>5} {"osqp":>13} {"daqp":>13} {"clarabel":>13} '
-              f'{"max iter":>8} {"bound hit":>9} {"J":>8} {"J generous":>10} {"cost":>8}']
-    for case in result['per_case']:
-        shown = ' '.join(f'{case[name]["median_ms"]:>6.3f}/{case[name]["max_ms"]:<6.2f}'
-                         for name in SOLVERS)
-        lines.append(f'  {case["scenario"]:<12} {case["alpha"]:>5g} {shown} '
-                     f'{case["iterations_max"]:>8} {case["bound_reached"]:>9} '
-                     f'{case["J"]:>8.5f} {case["J_generous"]:>10.5f} {case["J_cost"]:>8.1e}')
-    return '\n'.join(lines)
+    return '\n'.join([
+        f'{result["periods"]} control periods ({result["qps"]} QPs) over '
+        f'{", ".join(SCENARIOS)} x alpha in {ALPHAS}; times per period of each MPC solver '
+        f'in the loop (DAQP: with its condensing), Clarabel per QP of the {configured} '
+        f'runs (mpc.solver: {configured}):', solvers,
+        f'{configured} iterations per period: median {loop["iterations_median"]:.0f}, '
+        f'max {loop["iterations_max"]}; periods not solved: {loop["periods_not_solved"]}, '
+        f'softened: {loop["periods_softened"]}, reached the bound of '
+        f'{result["period_iterations"]} iterations: {loop["periods_bound_reached"]}',
+        f'objective, {configured} against clarabel: median relative gap '
+        f'{gap["median"]:.1e}, max {gap["max"]:.1e}, QPs over 1e-3: '
+        f'{gap["qps_over_1e-3"]}; QPs clarabel did not solve: '
+        f'{result["clarabel"]["qps_not_solved"]}, of which {configured} solved '
+        f'{result["clarabel"]["qps_not_solved_but_solved"]}',
+        'formulation: condition number of the map from the last N moves to x(K): '
+        + ', '.join(f'N = {n}: {c:.3g}' for n, c in result['terminal_map_condition'].items()),
+        'OSQP iterations, cold, first QP of the nominal move: ' + ', '.join(
+            f'{name}: {iterations} ({status})' for name, (iterations, status)
+            in result['scaling_effect'].items()),
+        f'per case: median / max ms of each solver; {configured} iterations; the bound: '
+        'periods that reached it, J with it and with a generous one', cases])
 
 
 def terminal_map_conditioning(config: CraneConfig, moves_left=(4, 6, 8, 20)) -> dict:

@@ -23,8 +23,10 @@ from sensor_msgs.msg import JointState
 
 from crane_bringup.clients import side_node
 from crane_bringup.errors import GraphError
-from crane_bringup.faults import Bench
+from crane_bringup.fault_bench import Bench
 from crane_bringup.monitor import SpunNode
+from crane_bringup.progress import bar, say
+from crane_bringup.tables import markdown
 from crane_core.command_limits import acceleration_in_limits, force_in_limits
 from crane_core.config import CraneConfig
 from crane_ros.messages import JOINTS, LATCHED_QOS, RELIABLE_QOS
@@ -181,8 +183,8 @@ def keep_moving(graph, moves: int) -> int:
     return moves + 1
 
 
-def fuzz(bench: Bench, messages_per_topic: int, progress=lambda text: None) -> FuzzResult:
-    """Run the fuzz on a realtime graph; ``progress`` is told of each topic as it ends."""
+def fuzz(bench: Bench, messages_per_topic: int, progress=say) -> FuzzResult:
+    """Run the fuzz on a realtime graph, a bar over the topics; ``progress`` told of each."""
     result = FuzzResult()
     graph = bench.graph('fuzz', *MOVE, mode='realtime')
     with graph:
@@ -197,7 +199,7 @@ def fuzz(bench: Bench, messages_per_topic: int, progress=lambda text: None) -> F
         try:
             monitor.wait_for(lambda: all(p.get_subscription_count()
                                          for p in publishers.values()), 30.0)
-            for topic in ORDER:
+            for topic in bar(ORDER, 'fuzz', unit='topic'):
                 result.moves = keep_moving(graph, result.moves)
                 checker.checking_accel = topic != 'cmd/accel'
                 before = {reader: rejections(monitor, reader) for reader in READERS[topic]}
@@ -224,16 +226,15 @@ def fuzz(bench: Bench, messages_per_topic: int, progress=lambda text: None) -> F
 
 
 def format_result(result: FuzzResult) -> str:
-    lines = ['| topic | generated messages | rejected and counted, by node |',
-             '| --- | --- | --- |']
-    lines += [f'| {topic} | {result.sent[topic]} | '
-              f'{", ".join(f"{n} {c}" for n, c in result.rejected[topic].items())} |'
-              for topic in result.sent]
-    lines.append(f'commands checked: {result.checked.get("cmd/accel", 0)} on cmd/accel, '
-                 f'{result.checked.get("cmd/force", 0)} on cmd/force; non-finite or out of '
-                 f'limits: {len(result.bad_commands)}'
-                 + (f' ({", ".join(result.bad_commands[:5])})' if result.bad_commands else ''))
+    table = markdown(('topic', 'generated messages', 'rejected and counted, by node'),
+                     [(topic, result.sent[topic],
+                       ', '.join(f'{n} {c}' for n, c in result.rejected[topic].items()))
+                      for topic in result.sent])
+    bad = (f' ({", ".join(result.bad_commands[:5])})' if result.bad_commands else '')
     problems = f' ({"; ".join(result.problems)})' if result.problems else ''
-    lines.append(f'moves started: {result.moves}; node crashes and unclean exits: '
-                 f'{len(result.problems)}{problems}')
-    return '\n'.join(lines)
+    return '\n'.join([
+        table, f'commands checked: {result.checked.get("cmd/accel", 0)} on cmd/accel, '
+        f'{result.checked.get("cmd/force", 0)} on cmd/force; non-finite or out of limits: '
+        f'{len(result.bad_commands)}{bad}',
+        f'moves started: {result.moves}; node crashes and unclean exits: '
+        f'{len(result.problems)}{problems}'])

@@ -16,6 +16,8 @@ from pathlib import Path
 from crane_bringup.errors import GraphError
 from crane_bringup.move_command import move
 from crane_bringup.orchestrate import Graph, GRAPH_TIMEOUT_S, RunOptions, start_drive_emulator
+from crane_bringup.progress import bar
+from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 
 SETTLE_S = 1.0              # a move is judged this long after its T
@@ -59,7 +61,7 @@ def run_moves(graph: Graph, targets: list[float], duration: float) -> list[dict]
     if it was not accepted).
     """
     monitor, results = graph.monitor, []
-    for target in targets:
+    for target in bar(targets, 'bench --hardware', unit='move'):
         sent = monitor.goals.received
         monitor.keep_from(monitor.latest_sample)         # the move starts after this sample
         said = io.StringIO()
@@ -77,22 +79,30 @@ def run_moves(graph: Graph, targets: list[float], duration: float) -> list[dict]
     return results
 
 
+def there_and_back(options: RunOptions, config: CraneConfig, config_dir: Path,
+                   moves: int) -> list[dict]:
+    """Run ``moves`` moves of the configured task, to p_d and back in turn (``run_moves``)."""
+    targets = [config.task.p_d if move % 2 == 0 else 0.0 for move in range(moves)]
+    with hardware_graph(options, config, config_dir / 'nodes.yaml',
+                        config_dir / 'drive_emulator.yaml') as graph:
+        return run_moves(graph, targets, config.task.T)
+
+
 def format_report(results: list[dict], duration: float) -> str:
-    lines = [f'{"move":>4} {"p_d [m]":>8} {"exit":>4} {"p - p_d [mm]":>13} {"v [mm/s]":>9} '
-             f'{"swing [mrad]":>13}   (./crane move\'s exit status; the true state at '
-             f'T + {SETTLE_S:g} s, T = {duration:g} s)']
-    for index, result in enumerate(results, 1):
-        lines.append(f'{index:>4} {result["target_m"]:>8.3f} {result["exit_status"]:>4} '
-                     f'{1e3 * result["position_error_m"]:>13.3f} '
-                     f'{1e3 * result["speed_mps"]:>9.3f} '
-                     f'{1e3 * result["swing_rad"]:>13.3f}')
+    table = plain(('move', 'p_d [m]', 'exit', 'p - p_d [mm]', 'v [mm/s]', 'swing [mrad]'),
+                  [(index, result['target_m'], result['exit_status'],
+                    1e3 * result['position_error_m'], 1e3 * result['speed_mps'],
+                    1e3 * result['swing_rad']) for index, result in enumerate(results, 1)],
+                  formats=('d', '.3f', 'd', '.3f', '.3f', '.3f'), align='>>>>>>', indent='')
     totals = summary(results)
-    lines.append(f'largest |p - p_d| {1e3 * totals["max_position_error_m"]:.3f} mm, largest '
-                 f'|swing| {1e3 * totals["max_swing_rad"]:.3f} mrad; '
-                 f'{totals["moves_within_target"]} of {len(results)} moves within '
-                 f'{1e3 * POSITION_TARGET_M:g} mm and {1e3 * SWING_TARGET_RAD:g} mrad; '
-                 f'{totals["moves_succeeded"]} of {len(results)} ./crane move exit 0')
-    return '\n'.join(lines)
+    return '\n'.join([
+        f"(./crane move's exit status; the true state at T + {SETTLE_S:g} s, "
+        f'T = {duration:g} s)', table,
+        f'largest |p - p_d| {1e3 * totals["max_position_error_m"]:.3f} mm, largest '
+        f'|swing| {1e3 * totals["max_swing_rad"]:.3f} mrad; '
+        f'{totals["moves_within_target"]} of {len(results)} moves within '
+        f'{1e3 * POSITION_TARGET_M:g} mm and {1e3 * SWING_TARGET_RAD:g} mrad; '
+        f'{totals["moves_succeeded"]} of {len(results)} ./crane move exit 0'])
 
 
 def summary(results: list[dict]) -> dict:

@@ -15,6 +15,8 @@ import sys
 import numpy as np
 
 from crane_bringup.orchestrate import Graph, RunOptions
+from crane_bringup.progress import bar
+from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 
 BUSY_LOOP = 'while True: pass'
@@ -53,7 +55,7 @@ def measure(options_for, config: CraneConfig, nodes_yaml, runs: int, load: int) 
     """
     results = []
     with busy_cores(load):
-        for run in range(runs):
+        for run in bar(range(runs), 'bench --realtime', unit='run'):
             options: RunOptions = options_for(run)
             with Graph(options, config, nodes_yaml) as graph:
                 graph.wait_connected()
@@ -71,22 +73,19 @@ def measure(options_for, config: CraneConfig, nodes_yaml, runs: int, load: int) 
 
 def format_report(result: dict) -> str:
     runs = result['runs']
-    lines = [f'{len(runs)} realtime runs of the demo move, {result["load"]} busy processes '
-             '(lateness: from an instant to its command at the drive; negative = early):',
-             '  run  terminal  p - p_d [mm]  v [mm/s]  theta [mrad]  misses  late  '
-             'lateness p50 / p99 / max [ms]']
-    for index, run in enumerate(runs, 1):
-        lateness = run['lateness_ms']
-        lines.append(f'  {index:>3}  {str(run["terminal_met"]):<8}  '
-                     f'{1e3 * run["position_error_m"]:>12.3f}  '
-                     f'{1e3 * run["velocity_error_mps"]:>8.3f}  '
-                     f'{1e3 * run["swing_error_rad"]:>12.3f}  {run["deadline_misses"]:>6}  '
-                     f'{run["late_commands"]:>4}  {lateness["p50"]:.2f} / {lateness["p99"]:.2f}'
-                     f' / {lateness["max"]:.2f}')
+    table = plain(('run', 'terminal', 'p - p_d [mm]', 'v [mm/s]', 'theta [mrad]', 'misses',
+                   'late', 'lateness p50 / p99 / max [ms]'),
+                  [(index, str(run['terminal_met']), 1e3 * run['position_error_m'],
+                    1e3 * run['velocity_error_mps'], 1e3 * run['swing_error_rad'],
+                    run['deadline_misses'], run['late_commands'],
+                    ' / '.join(f'{run["lateness_ms"][key]:.2f}' for key in ('p50', 'p99', 'max')))
+                   for index, run in enumerate(runs, 1)],
+                  formats=('d', '', '.3f', '.3f', '.3f', 'd', 'd', ''), align='><>>>>><')
     total = result['lateness_ms']
-    lines.append(f'  terminal constraints met in {result["terminal_met_runs"]} of {len(runs)} '
-                 f'runs; deadline misses {result["deadline_misses"]}, late commands '
-                 f'{result["late_commands"]}; lateness p50 {total["p50"]:.2f} ms (median of '
-                 f'the runs), p99 {total["p99"]:.2f} ms, max {total["max"]:.2f} ms (the worst '
-                 'run)')
-    return '\n'.join(lines)
+    return '\n'.join([
+        f'{len(runs)} realtime runs of the demo move, {result["load"]} busy processes '
+        '(lateness: from an instant to its command at the drive; negative = early):', table,
+        f'  terminal constraints met in {result["terminal_met_runs"]} of {len(runs)} '
+        f'runs; deadline misses {result["deadline_misses"]}, late commands '
+        f'{result["late_commands"]}; lateness p50 {total["p50"]:.2f} ms (median of '
+        f'the runs), p99 {total["p99"]:.2f} ms, max {total["max"]:.2f} ms (the worst run)'])

@@ -16,6 +16,8 @@ import numpy as np
 
 from crane_bag.reader import Bag
 from crane_bringup.orchestrate import Graph, RunOptions
+from crane_bringup.progress import bar
+from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 
 
@@ -24,7 +26,7 @@ def measure(options_for, config: CraneConfig, nodes_yaml: Path, runs: int) -> di
     walls: dict[str, list[float]] = {'unrecorded': [], 'recorded': []}
     cpu: dict[str, list[float]] = {'unrecorded': [], 'recorded': []}
     messages = []
-    for _ in range(runs):
+    for _ in bar(range(runs), 'bench --recording', unit='pair'):
         for kind in walls:
             options: RunOptions = options_for(kind == 'recorded')
             if options.bag is not None and options.bag.exists():
@@ -50,17 +52,16 @@ def children_cpu_s() -> float:
 
 
 def format_report(result: dict) -> str:
-    medians = result['median_wall_time_s']
-    lines = [f'lockstep move, {result["runs"]} runs each way (wall time from the goal to '
-             'the end of the hold):']
-    for kind, times in result['wall_time_s'].items():
-        lines.append(f'  {kind:<11} median {medians[kind]:.2f} s  '
-                     f'(runs: {", ".join(f"{t:.2f}" for t in times)})')
-    lines.append(f'  recording every topic slows the run by {100 * result["slowdown"]:.0f} % '
-                 f'(target <= 20 %); {int(np.median(result["messages_per_bag"]))} messages '
-                 'per bag')
-    cpu = result['median_cpu_s']
-    lines.append('  CPU time of the nodes per run, start to exit: median '
-                 f'{cpu["unrecorded"]:.2f} s unrecorded, {cpu["recorded"]:.2f} s recorded '
-                 f'(+{cpu["recorded"] - cpu["unrecorded"]:.2f} s)')
-    return '\n'.join(lines)
+    medians, cpu = result['median_wall_time_s'], result['median_cpu_s']
+    table = plain(('', 'median [s]', 'runs [s]'),
+                  [(kind, medians[kind], ', '.join(f'{t:.2f}' for t in times))
+                   for kind, times in result['wall_time_s'].items()],
+                  formats=('', '.2f', ''), align='<><')
+    return '\n'.join([
+        f'lockstep move, {result["runs"]} runs each way (wall time from the goal to '
+        'the end of the hold):', table,
+        f'  recording every topic slows the run by {100 * result["slowdown"]:.0f} % '
+        f'(target <= 20 %); {int(np.median(result["messages_per_bag"]))} messages per bag',
+        '  CPU time of the nodes per run, start to exit: median '
+        f'{cpu["unrecorded"]:.2f} s unrecorded, {cpu["recorded"]:.2f} s recorded '
+        f'(+{cpu["recorded"] - cpu["unrecorded"]:.2f} s)'])

@@ -37,8 +37,10 @@ from typing import Callable
 
 from crane_bringup.clients import set_parameter
 from crane_bringup.errors import GraphError
-from crane_bringup.faults import Bench, Outcome
+from crane_bringup.fault_bench import Bench, Outcome
 from crane_bringup.orchestrate import Graph
+from crane_bringup.progress import bar, say
+from crane_bringup.tables import markdown
 from crane_core.controller import config_for_goal
 
 TARGETS = (0.2, 0.0)            # [m], in turn: there and back
@@ -110,7 +112,7 @@ def run(graph: Graph, moves: int, on_move: Callable[[MoveRecord], None]) -> Soak
         pids[THIS_PROCESS] = os.getpid()
         failure = ''
         try:
-            for number in range(1, moves + 1):
+            for number in bar(range(1, moves + 1), 'soak', unit='move'):
                 record = run_move(graph, number)
                 result.moves.append(record)
                 on_move(record)
@@ -122,6 +124,12 @@ def run(graph: Graph, moves: int, on_move: Callable[[MoveRecord], None]) -> Soak
     result.wall_time_s = wall.perf_counter() - started
     check(result, graph, failure)
     return result
+
+
+def soak(config_dir: Path, out: Path, moves: int) -> SoakResult:
+    """Run the soak of ``moves`` moves in its graph, a line each as it ends, under a bar."""
+    return run(soak_graph(config_dir, out), moves,
+               lambda move: say(format_move(move, moves)))
 
 
 def run_move(graph: Graph, number: int) -> MoveRecord:
@@ -186,20 +194,19 @@ def format_report(result: SoakResult) -> str:
     The table has a row per process: after BASELINE_MOVE and after the last move.
     """
     last = result.moves_asked
-    lines = [f'{len(result.moves)} moves in {result.wall_time_s / 60:.1f} min',
-             f'| process | RSS after {BASELINE_MOVE} [MiB] | RSS after {last} [MiB] | growth '
-             f'| fds after {BASELINE_MOVE} / {last} | threads after {BASELINE_MOVE} / {last} |',
-             '| --- | --- | --- | --- | --- | --- |']
+    rows = []
     for name, readings in result.resources.items():
-        before = readings[BASELINE_MOVE]
-        after = readings.get(last)
-        if after is None:
-            lines.append(f'| {name} | {before.rss_kib / 1024:.1f} | - | - | {before.fds} / - '
-                         f'| {before.threads} / - |')
-            continue
-        lines.append(f'| {name} | {before.rss_kib / 1024:.1f} | {after.rss_kib / 1024:.1f} | '
-                     f'{100 * (after.rss_kib / before.rss_kib - 1):+.1f} % | {before.fds} / '
-                     f'{after.fds} | {before.threads} / {after.threads} |')
+        before, after = readings[BASELINE_MOVE], readings.get(last)
+        rows.append((name, before.rss_kib / 1024, '-', '-', f'{before.fds} / -',
+                     f'{before.threads} / -') if after is None else (
+            name, before.rss_kib / 1024, after.rss_kib / 1024,
+            f'{100 * (after.rss_kib / before.rss_kib - 1):+.1f} %',
+            f'{before.fds} / {after.fds}', f'{before.threads} / {after.threads}'))
+    lines = [f'{len(result.moves)} moves in {result.wall_time_s / 60:.1f} min',
+             markdown(('process', f'RSS after {BASELINE_MOVE} [MiB]', f'RSS after {last} [MiB]',
+                       'growth', f'fds after {BASELINE_MOVE} / {last}',
+                       f'threads after {BASELINE_MOVE} / {last}'), rows,
+                      formats=('', '.1f', '.1f', '', '', ''))]
     for controller in CONTROLLERS:
         runs = [move for move in result.moves if move.controller == controller]
         arrivals = [move.arrival_time_s for move in runs if move.arrival_time_s is not None]

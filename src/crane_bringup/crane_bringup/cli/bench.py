@@ -1,0 +1,117 @@
+"""``./crane bench``: MPC solve times; or what recording costs, commands on time, hardware mode.
+
+Each mode is a function of its bench module; this verb builds their graphs' options, prints
+the report and writes the figures with ``--json``.
+"""
+
+import argparse
+from pathlib import Path
+
+from crane_bringup import bench, hardware_bench, orchestrate, realtime_bench, recording_bench
+from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
+                                       json_destination, load, scenario_path)
+from crane_bringup.cli.output import error, write_json
+from crane_bringup.reproduce_runs import PAPER_SENSING
+from crane_core.config import ConfigError
+
+
+def report_bench(args: argparse.Namespace, report: str, result: dict) -> int:
+    """Print a bench's report and, with --json, write its figures."""
+    print(report)
+    if args.json:
+        write_json(Path(args.json), result)
+        print(f'wrote {args.json}')
+    return 0
+
+
+def demo_move(args: argparse.Namespace, mode: str):
+    """Return the demo move's configuration and its RunOptions(out, bag) for a graph bench."""
+    overrides = ['mpc.alpha=0.01', *args.set]
+
+    def options_for(out: Path, bag: Path | None = None) -> orchestrate.RunOptions:
+        return orchestrate.RunOptions(
+            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
+            overrides=overrides, controller='mpc', mode=mode, out=out, bag=bag)
+    return load('nominal', overrides), options_for
+
+
+def solver_bench(args: argparse.Namespace) -> int:
+    result = bench.run(lambda name: load(name, [PAPER_SENSING, *args.set]))
+    return report_bench(args, bench.format_report(result), result)
+
+
+def recording(args: argparse.Namespace) -> int:
+    config, options = demo_move(args, 'lockstep')
+    out = Path(args.out)
+    result = recording_bench.measure(
+        lambda recorded: options(out / ('recorded' if recorded else 'unrecorded'),
+                                 out / 'recorded' / 'bag' if recorded else None),
+        config, config_dir() / 'nodes.yaml', args.runs)
+    return report_bench(args, recording_bench.format_report(result), result)
+
+
+def realtime(args: argparse.Namespace) -> int:
+    if args.load < 0:
+        raise ConfigError('--load', str(args.load), 'must be a number of processes, >= 0')
+    config, options = demo_move(args, 'realtime')
+    result = realtime_bench.measure(lambda run: options(Path(args.out) / f'run{run + 1}'),
+                                    config, config_dir() / 'nodes.yaml', args.runs, args.load)
+    return report_bench(args, realtime_bench.format_report(result), result)
+
+
+def hardware(args: argparse.Namespace) -> int:
+    """Hardware mode against the drive emulator: MOVES nominal moves there and back.
+
+    Exit status 1 only when the graph fails or a move is refused: the report says which
+    moves met the target.
+    """
+    if args.moves < 1:
+        raise ConfigError('--moves', str(args.moves), 'must be at least 1')
+    overlay = config_dir() / 'hardware.yaml'
+    config = load(str(overlay), args.set)
+    options = orchestrate.RunOptions(
+        config_file=config_dir() / 'crane.yaml', scenario_file=overlay, overrides=args.set,
+        controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
+    try:
+        results = hardware_bench.there_and_back(options, config, config_dir(), args.moves)
+    except orchestrate.GraphError as failure:
+        error(f'the bench failed: {failure}')
+        return 1
+    return report_bench(args, hardware_bench.format_report(results, config.task.T),
+                        hardware_bench.summary(results))
+
+
+def handle(args: argparse.Namespace) -> int:
+    mode = (recording if args.recording else realtime if args.realtime
+            else hardware if args.hardware else solver_bench)
+    return mode(args)
+
+
+def destinations(args: argparse.Namespace):
+    return (json_and_out(args) if args.recording or args.realtime or args.hardware
+            else json_destination(args))
+
+
+def register(commands) -> None:
+    parser = commands.add_parser('bench', help='MPC solve times, OSQP beside Clarabel; or '
+                                 '--recording: what recording costs; or --realtime: commands '
+                                 'on time')
+    add_set_option(parser)
+    parser.add_argument('--json', help='also write the figures to this JSON file')
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument('--recording', action='store_true',
+                      help='instead: how much recording every topic slows a lockstep run')
+    mode.add_argument('--realtime', action='store_true',
+                      help='instead: the demo move in realtime, RUNS times: terminal errors, '
+                      'deadline misses and how late the commands reach the drive')
+    mode.add_argument('--hardware', action='store_true',
+                      help='instead: hardware mode against the drive emulator, MOVES of the '
+                      'nominal task there and back: errors at T + 1 s')
+    parser.add_argument('--moves', type=int, default=10, help='--hardware: moves in a row')
+    parser.add_argument('--runs', type=int, default=5,
+                        help='--recording: runs each way; --realtime: runs')
+    parser.add_argument('--load', type=int, default=0,
+                        help='--realtime: processes that keep cores busy meanwhile')
+    parser.add_argument('--out', default='out/bench',
+                        help='--recording, --realtime, --hardware: output directory')
+    parser.set_defaults(handler=handle, destinations=destinations)
