@@ -20,7 +20,7 @@ from crane_bag.reader import Bag
 from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.errors import GraphError
 from crane_bringup.orchestrate import node_executable
-from crane_bringup.replay import rerun
+from crane_bringup.rerun import rerun
 from crane_core.config import config_value
 from crane_core.controller import config_for_goal
 from crane_ros.parameters import config_backed, NODE_PARAMETERS

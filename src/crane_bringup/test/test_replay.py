@@ -1,4 +1,4 @@
-from crane_bringup.replay import first_lost_sample
+from crane_bringup.rerun_recording import first_lost_sample
 
 
 def test_a_gap_in_the_recorded_measurements_is_found_and_repeats_are_not_gaps():
