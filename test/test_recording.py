@@ -24,8 +24,8 @@ from crane_bringup import cli
 from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import ros_environment
 from crane_bringup.replay import Player, PlayOptions
-from crane_bringup.rerun import rerun, TOLERANCE
 from crane_bringup.report import report
+from crane_bringup.rerun import rerun, TOLERANCE
 from crane_core.metrics import METRIC_KEYS
 from crane_ros.messages import RELIABLE_QOS, SampleClock
 
