@@ -12,10 +12,11 @@ from crane_bringup import figures
 from crane_bringup.progress import bar, say
 from crane_bringup.reproduce_checks import (baseline_checks, optimum_checks, smoothing_checks,
                                             target_checks)
+from crane_bringup.reproduce_paper import PAPER_SENSING
 from crane_bringup.reproduce_runs import (baseline_cases, BASELINE_HOLD, Case, cases,
-                                          noise_runs, optimum_runs, PAPER_SENSING,
-                                          PARAMETER_CHANGES, preparation_runs, run_baseline,
-                                          run_case, smoothing_runs)
+                                          noise_runs, optimum_runs, PARAMETER_CHANGES,
+                                          preparation_runs, run_baseline, run_case,
+                                          smoothing_runs)
 from crane_bringup.reproduce_tables import (optimum_table, preparation_table, shown_time,
                                             write_optimum, write_tables)
 from crane_core.config import CraneConfig

@@ -1,5 +1,7 @@
 """The numbers the paper reports (Sec. 5, Tables 1-3): ``./crane reproduce`` sets ours beside."""
 
+PAPER_SENSING = 'sensing.ideal=true'   # the paper gives its controllers the true state
+
 # What the paper reports (Sec. 5.1-5.3, Tables 1 and 2), by (controller, alpha, scenario).
 PAPER = {
     ('mpc', 1.0, 'nominal'): {'energy_J': 2.6378},

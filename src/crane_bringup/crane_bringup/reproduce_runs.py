@@ -15,7 +15,6 @@ from crane_core.mpc import EnergySwingMpc
 from crane_core.registry import BASELINE_NAMES, make_controller
 from crane_core.simulation import simulate, Trajectory
 
-PAPER_SENSING = 'sensing.ideal=true'   # the paper gives its controllers the true state
 ALPHAS = (1.0, 0.0, 0.01)
 DISTURBANCES = ('nominal', 'random', 'impulse', 'sine')
 PARAMETER_CHANGES = ('rope_change', 'mass_change')

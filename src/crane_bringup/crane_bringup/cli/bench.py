@@ -7,11 +7,11 @@ the report and writes the figures with ``--json``.
 import argparse
 from pathlib import Path
 
-from crane_bringup import bench, hardware_bench, orchestrate, realtime_bench, recording_bench
+from crane_bringup import hardware_bench, orchestrate, realtime_bench, recording_bench
 from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
                                        json_destination, load, scenario_path)
 from crane_bringup.cli.output import error, write_json
-from crane_bringup.reproduce_runs import PAPER_SENSING
+from crane_bringup.reproduce_paper import PAPER_SENSING
 from crane_core.config import ConfigError
 
 
@@ -36,6 +36,8 @@ def demo_move(args: argparse.Namespace, mode: str):
 
 
 def solver_bench(args: argparse.Namespace) -> int:
+    # imported here: Clarabel and the QP recording add 0.2 s to the start of every verb
+    from crane_bringup import bench
     result = bench.run(lambda name: load(name, [PAPER_SENSING, *args.set]))
     return report_bench(args, bench.format_report(result), result)
 
