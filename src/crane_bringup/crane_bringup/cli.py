@@ -122,7 +122,7 @@ def run_batch(args: argparse.Namespace) -> int:
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
-    from crane_bringup import figures, reproduce
+    from crane_bringup import plots, reproduce
     out = Path(args.out)
     (out / 'figures').mkdir(parents=True, exist_ok=True)
     records, runs = [], {}
@@ -156,7 +156,14 @@ def run_reproduce(args: argparse.Namespace) -> int:
                            reproduce.sensor_noise_effect(paper_case,
                                                          lambda name: load(name, args.set)),
                            preparation)
-    end = load(None, args.set).task.T + 1.0
+    nominal = load(None, args.set).task
+    task = plots.MoveTask(nominal.p_d, nominal.T)
+
+    def plot(name: str, title: str, trajectories: dict, end_time: float) -> None:
+        plots.plot_moves(out / 'figures' / name, title,
+                         {label: plots.trajectory_series(run) for label, run in
+                          trajectories.items()}, dict.fromkeys(trajectories, task),
+                         end_time=end_time)
     for case in runs:
         if case.controller == 'mpc':
             pair = {'MPC': runs[case],
@@ -164,11 +171,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
             if case.scenario in reproduce.PARAMETER_CHANGES:
                 pair['MPC, constant parameters'] = runs[reproduce.Case('mpc', case.alpha,
                                                                        'nominal')]
-            figures.plot_runs(out / 'figures' / f'alpha_{case.alpha:g}_{case.scenario}.png',
-                              f'{case.scenario}, alpha = {case.alpha:g}', pair, end)
-    figures.plot_runs(out / 'figures' / 'controllers_nominal.png',
-                      'nominal: the MPC (alpha = 0.01) and the baselines', nominal_runs,
-                      load(None, args.set).task.T + reproduce.BASELINE_HOLD)
+            plot(f'alpha_{case.alpha:g}_{case.scenario}.png',
+                 f'The MPC beside the open-loop optimum: {case.scenario}, '
+                 f'alpha = {case.alpha:g}', pair, task.T + 1.0)
+    plot('controllers_nominal.png', 'Nominal move: the MPC (alpha = 0.01) and the baselines',
+         nominal_runs, task.T + reproduce.BASELINE_HOLD)
     checks = [*reproduce.target_checks(records), *reproduce.baseline_checks(baseline_records),
               *reproduce.smoothing_checks(smoothing)]
     if args.optimum:

@@ -13,17 +13,15 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import AccelStamped
-import matplotlib
+import numpy as np
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+import yaml
 
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402 (the backend must be chosen first)
-import numpy as np  # noqa: E402
-from rclpy.serialization import deserialize_message  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-import yaml  # noqa: E402
-
-from crane_bag.metadata import BagError  # noqa: E402
-from crane_bag.reader import Bag  # noqa: E402
+from crane_bag.metadata import BagError
+from crane_bag.reader import Bag
+from crane_bringup.plots import MoveTask, plot_moves, QUANTITIES
+from crane_ros.messages import accepted_move, AcceptedMove
 
 STATE_TYPE = 'sensor_msgs/msg/JointState'
 ACCEL_TYPE = 'geometry_msgs/msg/AccelStamped'
@@ -31,14 +29,6 @@ STATUS_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
 METRIC_COLUMNS = ('final_position_m', 'max_swing_rad', 'residual_swing_rad', 'arrival_time_s',
                   'energy_J', 'max_force_N', 'terminal_met')
 COLUMNS = ('bag', 'controller', 'mode') + METRIC_COLUMNS
-# figure file stem -> (series key, y axis label, scale of the values)
-FIGURES = {
-    'acceleration': ('acceleration', 'commanded acceleration [m/s$^2$]', 1.0),
-    'position': ('position', 'trolley position [m]', 1.0),
-    'velocity': ('velocity', 'trolley velocity [m/s]', 1.0),
-    'swing': ('swing', 'swing angle [deg]', 180.0 / math.pi),
-    'force': ('force', 'actuating force $F_a$ [N]', 1.0),
-}
 
 
 def bag_label(path: Path) -> str:
@@ -119,20 +109,18 @@ def inferred_period_ns(stamps_ns: list[int]) -> int | None:
     return min(steps) if steps else None
 
 
-def start_sample(bag: Bag, namespace: str) -> int | None:
-    """Return the ``start_sample`` of the last accepted (OK) goal, None if no goal was."""
+def accepted(bag: Bag, namespace: str) -> AcceptedMove | None:
+    """Return the last accepted move (an OK ``goal/status``), None if no goal was accepted."""
     topic = _topic(bag, namespace, 'goal/status', STATUS_TYPE)
-    start = None
+    move = None
     if topic is not None:
         for status in _decode(bag, topic, DiagnosticStatus):
-            values = {value.key: value.value for value in status.values}
-            if status.level == DiagnosticStatus.OK and 'start_sample' in values:
-                try:
-                    start = int(values['start_sample'])
-                except ValueError:
-                    raise BagError(f'{bag.path}: {topic} has start_sample = '
-                                   f'{values["start_sample"]!r}, not an integer') from None
-    return start
+            if status.level == DiagnosticStatus.OK:
+                move = accepted_move(status)
+                if move is None:
+                    raise BagError(f'{bag.path}: {topic} has an accepted goal without a '
+                                   'whole start_sample and finite target, duration, alpha')
+    return move
 
 
 def _joint(values, names: list[str], joint: str, index: int) -> float:
@@ -142,7 +130,7 @@ def _joint(values, names: list[str], joint: str, index: int) -> float:
 
 
 def series(bag: Bag) -> dict[str, np.ndarray]:
-    """Extract a bag's time series, times [s] since the move's start sample.
+    """Extract a bag's run for ``crane_bringup.plots``, times [s] since the move's start.
 
     Keys: ``time``, ``position`` [m], ``velocity`` [m/s], ``swing`` [rad], ``swing_rate``
     [rad/s], ``force`` [N] (one per state sample, a repeated stamp kept only the first time,
@@ -157,7 +145,8 @@ def series(bag: Bag) -> dict[str, np.ndarray]:
     if not samples:
         raise BagError(f'{bag.path}: no state messages on {topic}')
     stamps = sorted(samples)
-    start = start_sample(bag, namespace) or 0
+    move = accepted(bag, namespace)
+    start = move.start_sample if move is not None else 0
     t_0 = configured_period(bag)
     t_0_ns = round(t_0 * 1e9) if t_0 is not None else inferred_period_ns(stamps)
     if t_0_ns is None:
@@ -186,6 +175,12 @@ def series(bag: Bag) -> dict[str, np.ndarray]:
     commands = np.array(commands, dtype=float).reshape(-1, 2)
     result['accel_time'], result['acceleration'] = commands[:, 0], commands[:, 1]
     return result
+
+
+def task_of(bag: Bag) -> MoveTask | None:
+    """Return the p_d and T of the bag's accepted move, None if no goal was accepted."""
+    move = accepted(bag, state_topic(bag)[:-len('state')])
+    return None if move is None else MoveTask(move.target, move.duration)
 
 
 def metrics_path(bag: Bag) -> Path:
@@ -228,51 +223,28 @@ def markdown_table(rows: list[list[str]]) -> str:
     return '\n'.join(lines)
 
 
-def plot(path: Path, quantity: str, runs: dict[str, dict[str, np.ndarray]]) -> None:
-    """Write one figure of ``quantity`` (a key of FIGURES), every run overlaid."""
-    key, ylabel, scale = FIGURES[quantity]
-    figure, axis = plt.subplots(figsize=(7.0, 3.6))
-    try:
-        for label, data in runs.items():
-            if key == 'acceleration':
-                time, values = data['accel_time'], data['acceleration']
-                if time.size and data['time'].size and data['time'][-1] > time[-1]:
-                    # hold the last command to the end of the recording
-                    time = np.append(time, data['time'][-1])
-                    values = np.append(values, values[-1])
-                axis.plot(time, values, drawstyle='steps-post', label=label, linewidth=1.0)
-            else:
-                axis.plot(data['time'], data[key] * scale, label=label, linewidth=1.0)
-        axis.set_xlabel('time since the move started [s]')
-        axis.set_ylabel(ylabel)
-        axis.grid(True, linewidth=0.3)
-        if axis.get_legend_handles_labels()[0]:
-            axis.legend(loc='best')
-        figure.tight_layout()
-        figure.savefig(path, dpi=110)
-    finally:
-        plt.close(figure)
-
-
 def report(bags: list[Path], out: Path) -> str:
-    """Write out/report.md (metrics table) and out/<quantity>.png figures; return the table."""
+    """Write out/report.md (the metrics table, the figures embedded) and a PNG per quantity.
+
+    Each figure overlays every bag, its p_d and T marked from the accepted goal; return the
+    table.
+    """
     if not bags:
         raise BagError('no bag to report on')
     opened = [Bag(Path(path)) for path in bags]
     labels = unique_labels([bag.path for bag in opened])
     runs = {label: series(bag) for label, bag in zip(labels, opened)}
+    tasks = {label: task_of(bag) for label, bag in zip(labels, opened)}
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise BagError(f'cannot create {out}: {error.strerror or error}') from None
-    figures = []
-    for quantity in FIGURES:
-        path = out / f'{quantity}.png'
-        plot(path, quantity, runs)
-        figures.append(path.name)
     table = markdown_table([table_row(label, bag) for label, bag in zip(labels, opened)])
-    document = ['# Crane report', '', table, '',
-                'Figures: ' + ', '.join(f'[{name}]({name})' for name in figures), '']
+    document = ['# Crane report', '', table, '']
+    for quantity, axis_label in QUANTITIES.items():
+        title = f'{axis_label.split(" $")[0].capitalize()}: {", ".join(labels)}'
+        plot_moves(out / f'{quantity}.png', title, runs, tasks, (quantity,))
+        document += [f'![{title}]({quantity}.png)', '']
     (out / 'report.md').write_text('\n'.join(document))
     return table

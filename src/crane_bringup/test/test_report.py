@@ -3,7 +3,6 @@ from pathlib import Path
 import re
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped
 import numpy as np
 import pytest
@@ -14,9 +13,12 @@ from crane_bag.metadata import BagError
 from crane_bag.qos import profile
 from crane_bag.reader import Bag
 from crane_bag.writer import BagWriter
-from crane_bringup.report import report, series, unique_labels
+from crane_bringup.plots import move_figure, MoveTask, QUANTITIES
+from crane_bringup.report import report, series, task_of, unique_labels
+from crane_ros.messages import accepted_status, AcceptedMove, rejected_status
 
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+TASK = (0.6, 7.0)                            # the goal's p_d [m] and T [s]
 WALL_NS = 1_700_000_000_000_000_000          # log times: receive times, far from sim time
 CUSTOM = {'crane.controller_type': 'mpc', 'crane.mode': 'lockstep',
           'crane.config_yaml': 'timing:\n  t_0: 0.001\n'}
@@ -29,10 +31,13 @@ def stamp(nanoseconds: int) -> Time:
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
-def status(level: bytes, start: int) -> bytes:
-    return serialize_message(DiagnosticStatus(
-        level=level, name='crane_controller', message='goal',
-        values=[KeyValue(key='start_sample', value=str(start))]))
+def accepted(start: int) -> bytes:
+    return serialize_message(accepted_status('crane_controller', 'goal accepted',
+                                             AcceptedMove(start, *TASK, 0.01)))
+
+
+def rejected() -> bytes:
+    return serialize_message(rejected_status('crane_controller', 'a move is running', *TASK))
 
 
 def state(t_0_ns: int, n: int, position: float) -> bytes:
@@ -62,8 +67,8 @@ def write_bag(directory: Path, custom_data: dict, t_0: float, start: int, slope:
     for n in range(401):
         if n == start:
             # a refused goal first: its start_sample must not be taken
-            writer.write(f'{namespace}/goal/status', log_ns, status(DiagnosticStatus.ERROR, 7))
-            writer.write(f'{namespace}/goal/status', log_ns + 1, status(DiagnosticStatus.OK, n))
+            writer.write(f'{namespace}/goal/status', log_ns, rejected())
+            writer.write(f'{namespace}/goal/status', log_ns + 1, accepted(n))
         if n % 100 == 0:
             writer.write(f'{namespace}/cmd/accel', log_ns + 2, accel(t_0_ns, n, 0.01 * n))
         writer.write(f'{namespace}/state', log_ns + 3, state(t_0_ns, n, slope * n * t_0))
@@ -113,8 +118,10 @@ def test_the_report_writes_figures_and_a_table(bags, tmp_path):
     for quantity in ('acceleration', 'position', 'velocity', 'swing', 'force'):
         image = (out / f'{quantity}.png').read_bytes()
         assert image.startswith(PNG_SIGNATURE) and len(image) > 1000, quantity
-    assert table in (out / 'report.md').read_text()
-    assert 'position.png' in (out / 'report.md').read_text()
+    document = (out / 'report.md').read_text()
+    assert table in document
+    embedded = re.findall(r'^!\[[^]]+\]\(([^)]+)\)$', document, re.MULTILINE)
+    assert embedded == [f'{quantity}.png' for quantity in QUANTITIES]
 
     lines = table.splitlines()
     header = [cell.strip() for cell in lines[0].strip('|').split('|')]
@@ -138,7 +145,7 @@ def test_a_bag_without_state_is_refused_by_name(bags, tmp_path):
     empty = tmp_path / 'empty'
     writer = BagWriter(empty, custom_data=CUSTOM)
     writer.add_topic('/goal/status', 'diagnostic_msgs/msg/DiagnosticStatus', [profile()])
-    writer.write('/goal/status', WALL_NS, status(DiagnosticStatus.OK, 0))
+    writer.write('/goal/status', WALL_NS, accepted(0))
     writer.close()
     with pytest.raises(BagError, match=re.escape(str(empty))):
         report([bags[0], empty], tmp_path / 'report')
@@ -148,3 +155,35 @@ def test_a_bag_without_state_is_refused_by_name(bags, tmp_path):
 def test_colliding_labels_are_made_unique(tmp_path):
     assert unique_labels([tmp_path / 'a' / 'run' / 'bag', tmp_path / 'b' / 'run',
                           tmp_path / 'c' / 'other']) == ['run', 'run (2)', 'other']
+
+
+def test_a_figure_marks_p_d_and_t_and_draws_the_swing_in_radians(bags):
+    first, second = bags
+    runs = {'first': series(Bag(first)), 'second': series(Bag(second))}
+    tasks = {'first': task_of(Bag(first)), 'second': task_of(Bag(second))}
+    assert tasks == {'first': MoveTask(*TASK), 'second': MoveTask(*TASK)}
+    figure = move_figure('a title', runs, tasks, ('position', 'swing'))
+    position, swing = figure.axes
+    assert position.get_title() == 'a title'
+    assert '[rad]' in swing.get_ylabel()
+    drawn = {line.get_label(): line.get_ydata() for line in swing.lines}
+    np.testing.assert_array_equal(drawn['first'], runs['first']['swing'])
+    horizontal = [line for line in position.lines if set(line.get_ydata()) == {TASK[0]}]
+    vertical = [line for axis in figure.axes for line in axis.lines
+                if set(line.get_xdata()) == {TASK[1]}]
+    assert len(horizontal) == 1 and len(vertical) == 2           # p_d once, T on each panel
+
+
+def test_an_accepted_goal_without_its_move_is_refused_by_name(tmp_path):
+    bag = tmp_path / 'bad'
+    writer = BagWriter(bag, custom_data=CUSTOM)
+    for name, type_name in (('/goal/status', 'diagnostic_msgs/msg/DiagnosticStatus'),
+                            ('/state', 'sensor_msgs/msg/JointState')):
+        writer.add_topic(name, type_name, [profile()])
+    malformed = accepted_status('crane_controller', 'goal accepted', AcceptedMove(0, *TASK, 0.0))
+    malformed.values[0].value = 'zero'                         # start_sample not a number
+    writer.write('/goal/status', WALL_NS, serialize_message(malformed))
+    writer.write('/state', WALL_NS, state(1_000_000, 0, 0.0))
+    writer.close()
+    with pytest.raises(BagError, match='/goal/status has an accepted goal without'):
+        series(Bag(bag))

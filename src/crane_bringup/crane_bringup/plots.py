@@ -1,0 +1,110 @@
+"""Every figure of the project: moves against time, in the manner of the paper's Figs. 4-16.
+
+A run is a dict of arrays (``series``: ``time`` [s] since the move started, ``position`` [m],
+``velocity`` [m/s], ``swing`` [rad], ``force`` [N], and the commanded ``acceleration``
+[m/s^2] at ``accel_time``), from a simulation (``trajectory_series``) or a bag
+(``crane_bringup.report.series``), so a batch run and a recorded one are drawn alike. Units are
+those of the metrics (the swing in radians); the target p_d and the move's end T are marked.
+"""
+
+from pathlib import Path
+from typing import NamedTuple
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402 (the backend must be chosen first)
+import numpy as np  # noqa: E402
+
+from crane_core.simulation import Trajectory  # noqa: E402
+
+# quantity -> its axis label; the keys are those of a run's series
+QUANTITIES = {
+    'acceleration': 'acceleration $a$ [m/s$^2$]',          # commanded (bag) or done (simulation)
+    'position': 'trolley position $p$ [m]',
+    'velocity': 'trolley velocity $v$ [m/s]',
+    'swing': r'swing angle $\theta$ [rad]',
+    'force': 'actuating force $F_a$ [N]',
+}
+PAPER_PANELS = ('acceleration', 'position', 'velocity', 'swing')     # Figs. 4-16
+
+
+class MoveTask(NamedTuple):
+    """What a move was asked to do: reach p_d [m] at T [s] after its start."""
+
+    p_d: float
+    T: float
+
+
+def trajectory_series(trajectory: Trajectory) -> dict[str, np.ndarray]:
+    """Return a simulated run as a series; the acceleration is the speed's change per t_0.
+
+    The trolley's acceleration is what the plant did, which a force-commanded controller
+    does not command; it is drawn at the start of each plant interval.
+    """
+    time, state = trajectory.time, trajectory.state
+    return {'time': time, 'position': state[:, 0], 'velocity': state[:, 1],
+            'swing': state[:, 2], 'force': np.append(trajectory.actuating_force, np.nan),
+            'accel_time': time[:-1], 'acceleration': np.diff(state[:, 1]) / np.diff(time)}
+
+
+def _draw(axis, quantity: str, label: str, run: dict[str, np.ndarray], end_time: float):
+    if quantity == 'acceleration':
+        time, values = run['accel_time'], run['acceleration']
+        if time.size and run['time'].size and run['time'][-1] > time[-1]:
+            time = np.append(time, run['time'][-1])     # hold the last command to the end
+            values = np.append(values, values[-1])
+        shown = time <= end_time
+        axis.plot(time[shown], values[shown], drawstyle='steps-post', label=label,
+                  linewidth=1.0)
+    else:
+        shown = run['time'] <= end_time
+        axis.plot(run['time'][shown], run[quantity][shown], label=label, linewidth=1.0)
+
+
+def _mark(axes, quantities: tuple[str, ...], tasks: set[MoveTask]) -> None:
+    for task in sorted(tasks):
+        for axis in axes:
+            axis.axvline(task.T, color='0.4', linestyle=':', linewidth=0.9)
+        if 'position' in quantities:
+            axis = axes[quantities.index('position')]
+            axis.axhline(task.p_d, color='0.4', linestyle='--', linewidth=0.9)
+            axis.annotate(f'$p_d$ = {task.p_d:g} m', (0.0, task.p_d), xycoords=(
+                'axes fraction', 'data'), xytext=(4, 3), textcoords='offset points', fontsize=8)
+        axes[0].annotate(f'T = {task.T:g} s', (task.T, 1.0), xycoords=('data', 'axes fraction'),
+                         xytext=(3, -10), textcoords='offset points', fontsize=8)
+
+
+def move_figure(title: str, runs: dict[str, dict[str, np.ndarray]],
+                tasks: dict[str, MoveTask | None], quantities: tuple[str, ...] = PAPER_PANELS,
+                end_time: float = np.inf):
+    """Return a figure: a panel per quantity, every run (label -> series) overlaid.
+
+    ``tasks`` gives each run's p_d and T (None: not known), marked as dashed (p_d) and
+    dotted (T) lines; only what is shown up to ``end_time`` [s] is drawn.
+    """
+    figure, axes = plt.subplots(len(quantities), 1, figsize=(7.0, 1.2 + 2.0 * len(quantities)),
+                                sharex=True, squeeze=False)
+    axes = list(axes[:, 0])
+    for label, run in runs.items():
+        for axis, quantity in zip(axes, quantities):
+            _draw(axis, quantity, label, run, end_time)
+    for axis, quantity in zip(axes, quantities):
+        axis.set_ylabel(QUANTITIES[quantity])
+        axis.grid(True, linewidth=0.3)
+    _mark(axes, quantities, {task for task in tasks.values() if task is not None})
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(loc='best', fontsize=8)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel('time since the move started [s]')
+    figure.tight_layout()
+    return figure
+
+
+def plot_moves(path: Path, *figure_args, **figure_options) -> None:
+    """Write ``move_figure(*figure_args, **figure_options)`` to the PNG file ``path``."""
+    figure = move_figure(*figure_args, **figure_options)
+    try:
+        figure.savefig(path, dpi=110)
+    finally:
+        plt.close(figure)
