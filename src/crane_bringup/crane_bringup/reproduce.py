@@ -8,18 +8,19 @@ import json
 from pathlib import Path
 from typing import Callable, Sequence
 
-from crane_bringup import figures
+from crane_bringup.plots import MoveTask, plot_moves, trajectory_series
 from crane_bringup.progress import bar, say
 from crane_bringup.reproduce_checks import (baseline_checks, optimum_checks, smoothing_checks,
                                             target_checks)
 from crane_bringup.reproduce_paper import PAPER_SENSING
-from crane_bringup.reproduce_runs import (baseline_cases, BASELINE_HOLD, Case, cases,
+from crane_bringup.reproduce_runs import (baseline_cases, Case, cases,
                                           noise_runs, optimum_runs, PARAMETER_CHANGES,
                                           preparation_runs, run_baseline, run_case,
                                           smoothing_runs)
 from crane_bringup.reproduce_tables import (optimum_table, preparation_table, shown_time,
                                             write_optimum, write_tables)
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, Task
+from crane_core.metrics import BASELINE_HOLD_S
 
 # (scenario, overrides) -> the configuration, the command's --set applied
 Loader = Callable[[str | None, Sequence[str]], CraneConfig]
@@ -56,22 +57,27 @@ def run_cases(paper_case: Callable[[str], CraneConfig]):
     return records, baseline_records, runs, nominal_runs
 
 
-def plot(folder: Path, runs: dict, nominal_runs: dict, T: float) -> None:
+def plot(folder: Path, runs: dict, nominal_runs: dict, nominal: Task) -> None:
     """Plot each MPC case beside its open loop, and the baselines on the nominal task.
 
     A parameter change's MPC run is shown beside the MPC's nominal run too.
     """
+    task = MoveTask(nominal.p_d, nominal.T)
+
+    def draw(name: str, title: str, trajectories: dict, end_time: float) -> None:
+        plot_moves(folder / name, title,
+                   {label: trajectory_series(run) for label, run in trajectories.items()},
+                   dict.fromkeys(trajectories, task), end_time=end_time)
     for case in runs:
         if case.controller == 'mpc':
             pair = {'MPC': runs[case],
                     'open loop': runs[Case('open_loop', case.alpha, case.scenario)]}
             if case.scenario in PARAMETER_CHANGES:
                 pair['MPC, constant parameters'] = runs[Case('mpc', case.alpha, 'nominal')]
-            figures.plot_runs(folder / f'alpha_{case.alpha:g}_{case.scenario}.png',
-                              f'{case.scenario}, alpha = {case.alpha:g}', pair, T + 1.0)
-    figures.plot_runs(folder / 'controllers_nominal.png',
-                      'nominal: the MPC (alpha = 0.01) and the baselines', nominal_runs,
-                      T + BASELINE_HOLD)
+            draw(f'alpha_{case.alpha:g}_{case.scenario}.png', 'The MPC beside the open-loop '
+                 f'optimum: {case.scenario}, alpha = {case.alpha:g}', pair, task.T + 1.0)
+    draw('controllers_nominal.png', 'Nominal move: the MPC (alpha = 0.01) and the baselines',
+         nominal_runs, task.T + BASELINE_HOLD_S)
 
 
 def reproduce(out: Path, load: Loader, optimum: bool = False) -> list[str]:
@@ -89,7 +95,7 @@ def reproduce(out: Path, load: Loader, optimum: bool = False) -> list[str]:
           + preparation_table(preparation))
     write_tables(out / 'tables.md', records, smoothing, baseline_records,
                  noise_runs(paper_case, lambda name: load(name, [])), preparation)
-    plot(out / 'figures', runs, nominal_runs, load(None, []).task.T)
+    plot(out / 'figures', runs, nominal_runs, load(None, []).task)
     checks = [*target_checks(records), *baseline_checks(baseline_records),
               *smoothing_checks(smoothing)]
     if optimum:

@@ -9,7 +9,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from crane_core.config import CraneConfig
-from crane_core.metrics import compute_metrics
+from crane_core.metrics import BASELINE_HOLD_S, compute_metrics
 from crane_core.move_optimum import optimize_moves, Playback
 from crane_core.mpc import EnergySwingMpc
 from crane_core.registry import BASELINE_NAMES, make_controller
@@ -107,16 +107,13 @@ def optimum_runs(load: Callable[[Sequence[str]], CraneConfig]) -> list[dict]:
 
 
 TABLE3_CONTROLLERS = ('mpc', *BASELINE_NAMES)
-# The baselines settle after T (the paper's t_s reach 14.1 s): their runs hold this long after
-# T instead of metrics.hold_window.
-BASELINE_HOLD = 13.0
 
 
 def run_baseline(controller: str, scenario: str,
                  load: Callable[[str], CraneConfig]) -> tuple[dict, Trajectory]:
-    """Simulate one controller over T + BASELINE_HOLD; the record adds whole-run figures."""
+    """Simulate one controller over T + BASELINE_HOLD_S; the record adds whole-run figures."""
     config = load(scenario)
-    config = replace(config, metrics=replace(config.metrics, hold_window=BASELINE_HOLD))
+    config = replace(config, metrics=replace(config.metrics, hold_window=BASELINE_HOLD_S))
     alpha = config.mpc.alpha
     trajectory = simulate(config, make_controller(controller, config, alpha))
     state = trajectory.state

@@ -11,8 +11,8 @@ from crane_bringup.reproduce_checks import (baseline_checks, optimum_checks, opt
                                             relative, smoothing_checks, smoothing_cost,
                                             target_checks)
 from crane_bringup.reproduce_paper import PAPER, TABLE3
-from crane_bringup.reproduce_runs import BASELINE_HOLD
 from crane_bringup.tables import markdown
+from crane_core.metrics import BASELINE_HOLD_S
 
 TEMPLATES = Path(__file__).parent / 'templates'
 
@@ -157,7 +157,7 @@ def write_tables(path: Path, records: list[dict], smoothing: list[dict],
         paper=paper_table(records), outcome=outcome_table(records),
         smoothing=smoothing_table(smoothing), smoothing_targets=checklist(
             smoothing_checks(smoothing)), noise=noise_table(noise),
-        preparation=preparation_table(preparation), hold=f'{BASELINE_HOLD:g}',
+        preparation=preparation_table(preparation), hold=f'{BASELINE_HOLD_S:g}',
         table3=table3(baseline_records), baseline_targets=checklist(
             baseline_checks(baseline_records)), disturbances=disturbance_table(baseline_records),
         against_mpc=against_mpc(baseline_records)))
