@@ -61,6 +61,7 @@ class RerunDriver(SpunNode):
                                                         RELIABLE_QOS)
         # the sim time of each measurement, as the recorded plant's /clock gave it
         self.clock_publisher = self.node.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
+        self.sim_time: Clock | None = None          # the latest /clock published
         for topic in topics:
             kind, value, _ = COMMAND_TOPICS[topic]
             self.node.create_subscription(kind, topic, self._collector(topic, value),
@@ -136,17 +137,27 @@ class RerunDriver(SpunNode):
         """Wait until ``done()``, calling ``repeat()`` (sending the latest input) meanwhile.
 
         The plant repeats its sample while it waits, so a subscriber that matched late still
-        gets it: the same here. ``repeat`` None: nothing to repeat.
+        gets it: the same here, the /clock first. A node's sim time comes from a best-effort
+        volatile subscription, which can match after the first /clock went out: the node
+        would then drop every stamp more than a second past its time zero as impossible.
+        ``repeat`` None: nothing to repeat.
         """
         deadline = wall.monotonic() + GRAPH_TIMEOUT_S
         while not self.wait_until(done, CHECK_S, check):
             if repeat is None or wall.monotonic() > deadline:
                 raise GraphError(f'the fresh nodes sent no {what} within '
                                  f'{GRAPH_TIMEOUT_S:.0f} s')
+            if self.sim_time is not None:
+                self.clock_publisher.publish(self.sim_time)
             repeat()
 
+    def _tick(self, sample: int) -> None:
+        """Publish /clock at ``sample``, the time of what goes out next."""
+        self.sim_time = Clock(clock=self.clock.stamp(sample))
+        self.clock_publisher.publish(self.sim_time)
+
     def _publish(self, message: BagMessage, sample: int) -> None:
-        self.clock_publisher.publish(Clock(clock=self.clock.stamp(sample)))
+        self._tick(sample)
         self.measurements.publish(message.data)
 
     def feed_lockstep(self, measurements, moves: list[AcceptedMove], check) -> int:
@@ -238,7 +249,7 @@ class RerunDriver(SpunNode):
         pending = sorted(sources.items())
         first = start + self.delay_samples
         self.estimate_messages[first] = recorded.estimate_data[first]
-        self.clock_publisher.publish(Clock(clock=self.clock.stamp(start)))
+        self._tick(start)
         pending = self._forward_due(pending, first, goals, check)
         inputs = list(recorded.accel_messages)
         last = None
