@@ -10,11 +10,10 @@ import math
 import re
 from typing import Any, get_args, Mapping, Sequence
 
-import annotated_types
 from pydantic import BaseModel, ValidationError
 
-from crane_core.config_models import PARAMETER_STEP_KEYS, ParameterStep
-from crane_core.config_rules import DISAGREEMENT
+from crane_core.config_models import PARAMETER_STEP_KEYS, ParameterStep, StepForm
+from crane_core.config_rules import Disagreement
 
 LIST_SECTIONS = ('changes',)
 
@@ -58,19 +57,15 @@ def rule_of(field) -> KeyRule:
     options = get_args(field.annotation)
     if options:
         return KeyRule(str, options=options)
-    bounds = {}
-    for item in field.metadata:
-        for name in ('gt', 'ge', 'lt', 'le'):
-            if isinstance(item, getattr(annotated_types, name.capitalize())):
-                bounds[name] = getattr(item, name)
+    bounds = {name: getattr(item, name) for item in field.metadata      # annotated_types'
+              for name in ('gt', 'ge', 'lt', 'le') if hasattr(item, name)}
     return KeyRule(field.annotation, bounds.get('gt', bounds.get('ge', -math.inf)),
                    bounds.get('lt', bounds.get('le', math.inf)), 'gt' in bounds, 'lt' in bounds)
 
 
 _TYPE_REASONS = {'float_type': 'must be a number', 'bool_type': 'must be true or false',
                  'string_type': 'must be a string', 'finite_number': 'must be finite',
-                 'tuple_type': 'must be a list of {time: s, <M|m|l>: value}',
-                 'step_form': f'must be {{time: s, <one of {PARAMETER_STEP_KEYS}>: value}}'}
+                 'tuple_type': 'must be a list of {time: s, <M|m|l>: value}'}
 _RANGE_ERRORS = ('greater_than', 'greater_than_equal', 'less_than', 'less_than_equal',
                  'literal_error')
 
@@ -78,6 +73,8 @@ _RANGE_ERRORS = ('greater_than', 'greater_than_equal', 'less_than', 'less_than_e
 def reason_of(error: dict, rule: KeyRule | None) -> str:
     """Say in our words why a value failed, with the value: ``must be > 0, got -1.0``."""
     kind, value = error['type'], error['input']
+    if isinstance(error.get('ctx', {}).get('error'), StepForm):
+        return f'must be {{time: s, <one of {PARAMETER_STEP_KEYS}>: value}}, got {value!r}'
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if kind == 'int_type':
         return f'must be {"a whole number" if number else "a number"}, got {value!r}'
@@ -134,8 +131,9 @@ class Layers:
     def error(self, error: ValidationError, model: type[BaseModel]) -> ConfigError:
         """Return the first error of validating the merge as a ConfigError of its source."""
         first = error.errors()[0]
-        if first['type'] == DISAGREEMENT:
-            values, reasons = first['ctx']['values'], first['ctx']['reasons']
+        cause = first.get('ctx', {}).get('error')
+        if isinstance(cause, Disagreement):
+            values, reasons = cause.values, cause.reasons
             key = self.last_set(list(values))
             others = ', '.join(f'{other} = {value!r} ({self.source_of(other)})'
                                for other, value in values.items() if other != key)

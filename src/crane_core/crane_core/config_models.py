@@ -10,7 +10,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, \
     model_validator
-from pydantic_core import PydanticCustomError
 
 from crane_core import config_rules
 
@@ -106,6 +105,10 @@ class DisturbanceConfig(Section):
 PARAMETER_STEP_KEYS = ('M', 'm', 'l')
 
 
+class StepForm(ValueError):
+    """A parameter step that is not ``{time: s, <one of M, m, l>: value}``."""
+
+
 class ParameterStep(Section):
     """A step change of one plant parameter (``M``, ``m`` or ``l``) at ``time`` [s].
 
@@ -124,7 +127,7 @@ class ParameterStep(Section):
             return data
         names = set(data) - {'time'} if isinstance(data, dict) else set()
         if len(names) != 1 or not names <= set(PARAMETER_STEP_KEYS) or 'time' not in data:
-            raise PydanticCustomError('step_form', 'must be a parameter step')
+            raise StepForm('not {time: s, <name>: value}')
         (name,) = names
         return {'time': data['time'], 'name': name, 'value': data[name]}
 

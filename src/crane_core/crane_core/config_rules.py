@@ -8,10 +8,6 @@ that ``--set task.T=0.5`` is told that task.T must be at least metrics.residual_
 import math
 from typing import Any
 
-from pydantic_core import PydanticCustomError
-
-DISAGREEMENT = 'disagreement'
-
 
 def config_value(config, dotted: str) -> Any:
     """Return the value of the key ``section.key`` of ``config``."""
@@ -19,13 +15,21 @@ def config_value(config, dotted: str) -> Any:
     return getattr(getattr(config, section), key)
 
 
-def disagreement(values: dict[str, Any], reasons: dict[str, str]) -> PydanticCustomError:
-    """Return the error of keys that disagree: ``values`` by key, and what each must do.
+class Disagreement(ValueError):
+    """Keys that disagree: ``values`` by key, and what each must do (``reasons`` by key).
 
     A reason says it of its key, with ``{others}`` where the other keys are to be named.
+    Raised in a model validator, it reaches the loader in the pydantic error's ``ctx``.
     """
-    return PydanticCustomError(DISAGREEMENT, 'keys disagree',
-                               {'values': values, 'reasons': reasons})
+
+    def __init__(self, values: dict[str, Any], reasons: dict[str, str]):
+        super().__init__('keys disagree')
+        self.values, self.reasons = values, reasons
+
+
+def disagreement(values: dict[str, Any], reasons: dict[str, str]) -> Disagreement:
+    """Return the error of keys that disagree (``Disagreement``)."""
+    return Disagreement(values, reasons)
 
 
 def _whole_multiple(numerator: float, denominator: float) -> bool:
@@ -82,7 +86,7 @@ _SCALES = (
 )
 
 
-def _statement(values: dict[str, Any], statement: str) -> PydanticCustomError:
+def _statement(values: dict[str, Any], statement: str) -> Disagreement:
     """Return the disagreement of keys that together make ``statement`` true."""
     return disagreement(values, {key: f'{statement} (with {{others}})' for key in values})
 
