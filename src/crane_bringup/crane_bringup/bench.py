@@ -6,7 +6,6 @@ period's iterations (``mpc.period_iterations``) is measured by how many periods 
 and by J against a run with a generous bound.
 """
 
-from dataclasses import replace
 from itertools import product
 import time as clock
 from typing import Callable
@@ -17,7 +16,7 @@ from scipy import sparse
 
 from crane_bringup.progress import bar
 from crane_bringup.tables import plain
-from crane_core.config import CraneConfig, MPC_SOLVERS
+from crane_core.config import CraneConfig, MPC_SOLVERS, replace
 from crane_core.metrics import compute_metrics
 from crane_core.mpc import EnergySwingMpc
 from crane_core.mpc_qp import RecordedQp, solve_passing_interrupts, SOLVED

@@ -16,12 +16,12 @@ from geometry_msgs.msg import AccelStamped
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-import yaml
 
 from crane_bag.metadata import BagError
 from crane_bag.reader import Bag
 from crane_bringup.plots import MoveTask, plot_moves, QUANTITIES
 from crane_bringup.tables import markdown
+from crane_core.config import ConfigError, parse_config
 from crane_ros.messages import accepted_move, AcceptedMove
 
 STATE_TYPE = 'sensor_msgs/msg/JointState'
@@ -91,17 +91,9 @@ def configured_period(bag: Bag) -> float | None:
     if not text:
         return None
     try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise BagError(f'{bag.path}: crane.config_yaml is not YAML: {error}') from None
-    timing = document.get('timing') if isinstance(document, dict) else None
-    if not isinstance(timing, dict) or 't_0' not in timing:
-        return None
-    t_0 = timing['t_0']
-    if isinstance(t_0, bool) or not isinstance(t_0, (int, float)) or not t_0 > 0:
-        raise BagError(f'{bag.path}: crane.config_yaml has timing.t_0 = {t_0!r}, '
-                       'not a positive number')
-    return float(t_0)
+        return parse_config(text, f'{bag.path}: crane.config_yaml').timing.t_0
+    except ConfigError as error:
+        raise BagError(str(error)) from None
 
 
 def inferred_period_ns(stamps_ns: list[int]) -> int | None:

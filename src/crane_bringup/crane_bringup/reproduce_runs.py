@@ -3,12 +3,12 @@
 Each takes ``load(scenario)``, the configuration of a case, and returns plain records.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
-from crane_core.config import CraneConfig
+from crane_core.config import CraneConfig, replace
 from crane_core.metrics import BASELINE_HOLD_S, compute_metrics
 from crane_core.move_optimum import optimize_moves, Playback
 from crane_core.mpc import EnergySwingMpc

@@ -110,7 +110,7 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     if mode not in ('lockstep', 'realtime'):
         raise GraphError(f'{bag.path} was recorded in mode {mode!r}: a re-run knows lockstep '
                          'and realtime')
-    _, recorded_config_only = recorded_config(bag, [], out)
+    recorded_config_only = recorded_config(bag, [])
     clock = SampleClock(recorded_config_only.timing.t_0)
     recorded = read_recording(bag, clock)
     settings = recorded_controller_settings(bag, clock)
@@ -118,11 +118,10 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     recorded_sets = [f'{name}={value}' for name, value in settings.items()
                      if name != 'controller_type']
     # the alpha of the recorded move (the node's parameter may have changed it), unless --set
-    config_path, config = recorded_config(
-        bag, [*recorded_sets, f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides], out)
+    config = recorded_config(
+        bag, [*recorded_sets, f'mpc.alpha={recorded.moves[-1].alpha!r}', *overrides])
     domain = claim_domain(domain_id)
-    options = RunOptions(config_file=config_path, scenario_file=None, overrides=[],
-                         controller=controller or settings.get('controller_type')
+    options = RunOptions(controller=controller or settings.get('controller_type')
                          or bag.custom_data.get('crane.controller_type', 'mpc'),
                          mode=mode, out=out, domain_id=domain.domain_id)
     move_end = recorded_move_end(recorded.moves, config)

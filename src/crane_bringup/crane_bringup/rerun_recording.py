@@ -5,7 +5,6 @@ measurements it took (crane_bringup/rerun.py drives the re-run with them).
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
@@ -14,11 +13,10 @@ from rcl_interfaces.msg import ParameterEvent
 from rclpy.parameter import parameter_value_to_python
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
-import yaml
 
 from crane_bag.reader import Bag, BagMessage
 from crane_bringup.orchestrate import GraphError
-from crane_core.config import config_document, CraneConfig, load_config
+from crane_core.config import build_config, config_document, CraneConfig, parse_config
 from crane_core.sensing import identify_filter_start, measured_state, Measurement
 from crane_ros.messages import (accepted_move, AcceptedMove, read_joint_state, SampleClock,
                                 stamp_ns)
@@ -46,19 +44,14 @@ def first_lost_sample(samples: list[int], step: int) -> int | None:
     return None
 
 
-def recorded_config(bag: Bag, overrides: list[str], out: Path) -> tuple[Path, CraneConfig]:
-    """Write the bag's configuration (with ``overrides``) to OUT/config.yaml; load it."""
+def recorded_config(bag: Bag, overrides: list[str]) -> CraneConfig:
+    """Return the bag's configuration with ``overrides`` (``--set``) laid over it."""
     text = bag.custom_data.get('crane.config_yaml')
     if not text:
         raise GraphError(f'{bag.path} holds no crane configuration (custom_data '
                          'crane.config_yaml): it was not recorded by ./crane run')
-    out.mkdir(parents=True, exist_ok=True)
-    recorded = out / 'recorded_config.yaml'
-    recorded.write_text(text)
-    config = load_config(recorded, [], overrides)
-    path = out / 'config.yaml'
-    path.write_text(yaml.safe_dump(config_document(config), sort_keys=False))
-    return path, config
+    source = f'{bag.path}: crane.config_yaml'
+    return build_config([(config_document(parse_config(text, source)), source)], overrides)
 
 
 def recorded_controller_settings(bag: Bag, clock: SampleClock) -> dict:

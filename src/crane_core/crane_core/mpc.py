@@ -9,13 +9,13 @@ the max swing through an epigraph, a smoothing penalty, softened terminal constr
 LQR hold after T), and what was measured for each choice: docs/mpc-numerics.md.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from typing import Sequence
 
 import numpy as np
 
-from crane_core.config import CraneConfig, PlantParams
+from crane_core.config import CraneConfig, PlantParams, replace
 from crane_core.controller import check_reachable, Controller, InfeasibleTaskError
 from crane_core.linear_model import discretize
 from crane_core.lqr import lqr_gain

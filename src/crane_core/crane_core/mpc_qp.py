@@ -6,14 +6,14 @@ the sparse QP or DAQP on its condensed form. Scaling, end game and softening, wi
 measurements behind them: docs/mpc-numerics.md.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import signal
 
 import numpy as np
 import osqp
 from scipy import sparse
 
-from crane_core.config import CraneConfig, PlantParams
+from crane_core.config import CraneConfig, PlantParams, replace
 from crane_core.daqp_solver import DaqpSolver
 from crane_core.qp_condensed import CondensedHorizon
 from crane_core.qp_structure import (constraint_rows, Layout, objective_matrix,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from crane_bringup import hardware_bench, orchestrate, realtime_bench, recording_bench
 from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
-                                       json_destination, load, scenario_path)
+                                       json_destination, load)
 from crane_bringup.cli.output import error, write_json
 from crane_bringup.reproduce_paper import PAPER_SENSING
 from crane_core.config import ConfigError
@@ -29,9 +29,7 @@ def demo_move(args: argparse.Namespace, mode: str):
     overrides = ['mpc.alpha=0.01', *args.set]
 
     def options_for(out: Path, bag: Path | None = None) -> orchestrate.RunOptions:
-        return orchestrate.RunOptions(
-            config_file=config_dir() / 'crane.yaml', scenario_file=scenario_path('nominal'),
-            overrides=overrides, controller='mpc', mode=mode, out=out, bag=bag)
+        return orchestrate.RunOptions(controller='mpc', mode=mode, out=out, bag=bag)
     return load('nominal', overrides), options_for
 
 
@@ -72,7 +70,6 @@ def hardware(args: argparse.Namespace) -> int:
     overlay = config_dir() / 'hardware.yaml'
     config = load(str(overlay), args.set)
     options = orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml', scenario_file=overlay, overrides=args.set,
         controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
     try:
         results = hardware_bench.there_and_back(options, config, config_dir(), args.moves)

@@ -7,8 +7,7 @@ import signal
 
 from crane_bringup import orchestrate
 from crane_bringup.cli.options import (add_bag_options, add_run_options, bag_of, config_dir,
-                                       load, out_destination, scenario_path, valid_namespace,
-                                       with_alpha)
+                                       load, out_destination, valid_namespace, with_alpha)
 from crane_bringup.cli.output import error, format_metrics, report_bag, write_move
 from crane_bringup.destinations import Destination
 from crane_core.config import ConfigError
@@ -26,9 +25,7 @@ def run_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, objec
             raise ConfigError('--bag', args.bag, 'exists: a bag is never written over')
         shutil.rmtree(bag)                   # the last run's, as everything else in --out
     return orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml',
-        scenario_file=scenario_path(args.scenario) if args.scenario else None,
-        overrides=with_alpha(args), controller=args.controller, mode=args.mode,
+        controller=args.controller, mode=args.mode,
         out=Path(args.out), bag=bag, namespace=namespace), config
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from crane_bringup import orchestrate, service
 from crane_bringup.cli.options import (add_set_option, config_dir, load, out_destination,
-                                       scenario_path, valid_namespace)
+                                       valid_namespace)
 from crane_bringup.cli.output import error
 from crane_bringup.destinations import Destination
 from crane_core.config import ConfigError
@@ -29,9 +29,7 @@ def up_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, str | 
                           'lays config/hardware.yaml over crane.yaml (use --set)')
     scenario = str(config_dir() / 'hardware.yaml') if args.hardware else args.scenario
     return orchestrate.RunOptions(
-        config_file=config_dir() / 'crane.yaml',
-        scenario_file=scenario_path(scenario) if scenario else None,
-        overrides=args.set, controller=args.controller, mode='realtime', out=Path(args.out),
+        controller=args.controller, mode='realtime', out=Path(args.out),
         bag=bag, namespace=valid_namespace(args.namespace), hardware=args.hardware), scenario
 
 
@@ -45,7 +43,6 @@ def handle_drive_emulator(args: argparse.Namespace) -> int:
     drive_file = Path(args.file) if args.file else config_dir() / 'drive_emulator.yaml'
     load_drive_config(drive_file)           # a bad file is named here, before anything starts
     options = orchestrate.RunOptions(       # the drive's process: its out, domain, namespace
-        config_file=config_dir() / 'crane.yaml', scenario_file=None, overrides=[],
         controller='mpc', mode='realtime', out=Path(args.out),
         namespace=valid_namespace(args.namespace), hardware=True)
     return until_stopped(lambda: service.emulate_drive(options, drive_file))
