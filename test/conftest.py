@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from crane_bringup.domain import claim_domain
-from crane_bringup.orchestrate import Graph, RunOptions
+from crane_bringup.orchestrate import Graph
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]

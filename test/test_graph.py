@@ -9,7 +9,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from crane_bringup.clients import set_parameter, side_node
-from crane_bringup.orchestrate import GraphError
+from crane_bringup.errors import GraphError
 from crane_core.controller import config_for_goal
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller

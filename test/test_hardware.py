@@ -11,9 +11,11 @@ import signal
 import numpy as np
 import pytest
 
+from crane_bringup.errors import GraphError
 from crane_bringup.hardware_bench import (hardware_graph, POSITION_TARGET_M, run_moves,
                                           SWING_TARGET_RAD)
-from crane_bringup.orchestrate import Graph, GraphError, RunOptions
+from crane_bringup.orchestrate import Graph
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import load_config
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'

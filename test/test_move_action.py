@@ -11,8 +11,8 @@ import sys
 from action_msgs.msg import GoalStatus
 import pytest
 
+from crane_bringup.errors import GraphError
 from crane_bringup.move_command import move
-from crane_bringup.orchestrate import GraphError
 from crane_core.metrics import METRIC_KEYS
 from crane_ros.controller_goals import CANCELLED
 

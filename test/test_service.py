@@ -16,7 +16,7 @@ import yaml
 
 from crane_bringup.clients import side_node, watch_ground_truth
 from crane_bringup.monitor import Monitor
-from crane_bringup.orchestrate import node_executable, ros_environment
+from crane_bringup.processes import node_executable, ros_environment
 from crane_core.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]

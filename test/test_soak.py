@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from crane_bringup import soak
-from crane_bringup.orchestrate import NODES
+from crane_bringup.run_parameters import NODES
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 MOVES = 12

@@ -19,7 +19,7 @@ import rclpy
 from crane_bag.reader import Bag
 from crane_bringup.clients import set_parameter, side_node
 from crane_bringup.errors import GraphError
-from crane_bringup.orchestrate import node_executable
+from crane_bringup.processes import node_executable
 from crane_bringup.rerun import rerun
 from crane_core.config import config_value
 from crane_core.controller import config_for_goal

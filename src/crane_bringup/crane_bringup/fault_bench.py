@@ -15,7 +15,8 @@ from typing import Callable
 
 import numpy as np
 
-from crane_bringup.orchestrate import Graph, RunOptions
+from crane_bringup.orchestrate import Graph
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import CraneConfig, load_config
 
 SHORT_MOVE = ('task.T=3', 'task.p_d=0.2', 'metrics.residual_window=1', 'metrics.hold_window=0.5')

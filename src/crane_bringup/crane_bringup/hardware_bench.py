@@ -15,8 +15,9 @@ from pathlib import Path
 
 from crane_bringup.errors import GraphError
 from crane_bringup.move_command import move
-from crane_bringup.orchestrate import Graph, GRAPH_TIMEOUT_S, RunOptions, start_drive_emulator
+from crane_bringup.orchestrate import Graph, GRAPH_TIMEOUT_S, start_drive_emulator
 from crane_bringup.progress import bar
+from crane_bringup.run_parameters import RunOptions
 from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 

@@ -20,12 +20,9 @@ import yaml
 
 from crane_bringup.domain import claim_domain
 from crane_bringup.errors import GraphError
-# the graph's parts, which the commands and tests take from here
-from crane_bringup.processes import (  # noqa: F401
-    discovery_scope, exit_cause, node_executable, Processes, ros_environment, signals_held)
-from crane_bringup.run_parameters import (  # noqa: F401
-    DRIVE_EMULATOR, EXECUTABLES, HARDWARE_NODES, node_key, NODES, params_file, RECORDER,
-    RunOptions)
+from crane_bringup.processes import Processes, ros_environment, signals_held
+from crane_bringup.run_parameters import (DRIVE_EMULATOR, node_key, params_file, RECORDER,
+                                          RunOptions)
 from crane_core.config import CraneConfig
 from crane_core.metrics import partial_metrics
 from crane_core.simulation import LostSamplesError, sampled_trajectory, Trajectory

@@ -15,8 +15,9 @@ import shutil
 import numpy as np
 
 from crane_bag.reader import Bag
-from crane_bringup.orchestrate import Graph, RunOptions
+from crane_bringup.orchestrate import Graph
 from crane_bringup.progress import bar
+from crane_bringup.run_parameters import RunOptions
 from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 

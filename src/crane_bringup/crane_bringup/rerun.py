@@ -14,14 +14,16 @@ import yaml
 
 from crane_bag.reader import Bag
 from crane_bringup.domain import claim_domain
-from crane_bringup.orchestrate import (GRAPH_TIMEOUT_S, GraphError, node_key, params_file,
-                                       Processes, ros_environment, RunOptions)
+from crane_bringup.errors import GraphError
+from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
+from crane_bringup.processes import Processes, ros_environment
 from crane_bringup.rerun_driver import FORWARDED_ESTIMATES, RECORDED_COMMANDS, RerunDriver
 from crane_bringup.rerun_recording import (COMMAND_TOPICS, first_lost_sample, PACING,
                                            read_recording, realtime_feed, realtime_start,
                                            recorded_config,
                                            recorded_controller_settings,
                                            recorded_filter_start, recorded_move_end)
+from crane_bringup.run_parameters import node_key, params_file, RunOptions
 from crane_bringup.tables import plain
 from crane_core.registry import make_controller
 from crane_ros.messages import SampleClock

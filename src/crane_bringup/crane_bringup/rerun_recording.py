@@ -15,7 +15,7 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from crane_bag.reader import Bag, BagMessage
-from crane_bringup.orchestrate import GraphError
+from crane_bringup.errors import GraphError
 from crane_core.config import build_config, config_document, CraneConfig, parse_config
 from crane_core.sensing import identify_filter_start, measured_state, Measurement
 from crane_ros.messages import (accepted_move, AcceptedMove, read_joint_state, SampleClock,

@@ -10,7 +10,7 @@ controller is down the drive's command timeout brakes the crane, and the restart
 controller holds until a new goal. A restarted recorder writes a new bag beside the first
 (BAG_1, BAG_2, ...): a recorder refuses a bag that has files. At SIGINT or SIGTERM the
 controller stops first (it brakes the crane to rest), then, once the crane is at rest, the
-others one at a time, the recorder last (``orchestrate.Processes.stop``).
+others one at a time, the recorder last (``processes.Processes.stop``).
 
 ``./crane drive-emulator`` (``emulate_drive``) is the other end of hardware mode: the drive
 emulator in a process of its own on the same shell's domain, until SIGINT or SIGTERM.
@@ -27,10 +27,11 @@ import time as wall
 
 from crane_bringup.domain import environment_domain
 from crane_bringup.errors import GraphError
-from crane_bringup.orchestrate import (discovery_scope, DRIVE_EMULATOR, EXECUTABLES,
-                                       exit_cause, params_file, Processes, RECORDER,
-                                       ros_environment, RunOptions, signals_held,
-                                       start_drive_emulator, wait_at_rest)
+from crane_bringup.orchestrate import start_drive_emulator, wait_at_rest
+from crane_bringup.processes import (discovery_scope, exit_cause, Processes, ros_environment,
+                                     signals_held)
+from crane_bringup.run_parameters import (DRIVE_EMULATOR, EXECUTABLES, params_file, RECORDER,
+                                          RunOptions)
 from crane_bringup.service_clients import CraneWatch, running_nodes, use_shell_domain
 from crane_core.config import CraneConfig
 from crane_ros.drive_emulator_node import DriveEmulatorNode

@@ -8,7 +8,8 @@ import shutil
 import pytest
 
 from crane_bag.reader import Bag
-from crane_bringup import cli, orchestrate
+from crane_bringup import cli
+from crane_bringup.processes import discovery_scope
 from crane_core.metrics import METRIC_KEYS
 
 
@@ -81,6 +82,6 @@ def test_a_negative_load_is_refused(capsys):
 
 
 def test_discovery_is_this_host_and_the_named_static_peers():
-    assert orchestrate.discovery_scope({}) == 'this host only'
-    assert orchestrate.discovery_scope({'ROS_STATIC_PEERS': '10.0.0.2;10.0.0.3'}) == \
+    assert discovery_scope({}) == 'this host only'
+    assert discovery_scope({'ROS_STATIC_PEERS': '10.0.0.2;10.0.0.3'}) == \
         'this host and the static peers 10.0.0.2, 10.0.0.3'

@@ -3,7 +3,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from crane_bringup.orchestrate import GraphError, params_file, RunOptions
+from crane_bringup.errors import GraphError
+from crane_bringup.run_parameters import params_file, RunOptions
 from crane_core.config import dump_config, load_config, parse_config, read_config
 from crane_ros.parameters import check_parameters_file
 

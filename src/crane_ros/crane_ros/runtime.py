@@ -212,7 +212,7 @@ def stop_on_signals() -> threading.Event:
     rclpy's own handlers shut the context down at once, from another thread, while a
     callback may still be publishing: the callback then fails ("publisher's context is
     invalid") and the node exits 1. A flag lets the node finish the callback it is in and
-    stop between callbacks (ROS-FACTS: full control).
+    stop between callbacks.
     """
     try:
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -247,7 +247,7 @@ def deliver_published(node: Node) -> None:
 
 
 def main_for(node_class) -> None:
-    """Run one node until SIGINT or SIGTERM, then clean up (STYLE.md, sec. 3).
+    """Run one node until SIGINT or SIGTERM, then clean up (destroy the node, shut rclpy down).
 
     A bad parameter or configuration is one line on stderr and exit status 2.
     """

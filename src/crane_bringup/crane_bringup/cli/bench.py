@@ -7,11 +7,13 @@ the report and writes the figures with ``--json``.
 import argparse
 from pathlib import Path
 
-from crane_bringup import hardware_bench, orchestrate, realtime_bench, recording_bench
+from crane_bringup import hardware_bench, realtime_bench, recording_bench
 from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
                                        json_destination, load)
 from crane_bringup.cli.output import error, write_json
+from crane_bringup.errors import GraphError
 from crane_bringup.reproduce_paper import PAPER_SENSING
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import ConfigError
 
 
@@ -28,8 +30,8 @@ def demo_move(args: argparse.Namespace, mode: str):
     """Return the demo move's configuration and its RunOptions(out, bag) for a graph bench."""
     overrides = ['mpc.alpha=0.01', *args.set]
 
-    def options_for(out: Path, bag: Path | None = None) -> orchestrate.RunOptions:
-        return orchestrate.RunOptions(controller='mpc', mode=mode, out=out, bag=bag)
+    def options_for(out: Path, bag: Path | None = None) -> RunOptions:
+        return RunOptions(controller='mpc', mode=mode, out=out, bag=bag)
     return load('nominal', overrides), options_for
 
 
@@ -69,11 +71,11 @@ def hardware(args: argparse.Namespace) -> int:
         raise ConfigError('--moves', str(args.moves), 'must be at least 1')
     overlay = config_dir() / 'hardware.yaml'
     config = load(str(overlay), args.set)
-    options = orchestrate.RunOptions(
+    options = RunOptions(
         controller='mpc', mode='realtime', out=Path(args.out), hardware=True)
     try:
         results = hardware_bench.there_and_back(options, config, config_dir(), args.moves)
-    except orchestrate.GraphError as failure:
+    except GraphError as failure:
         error(f'the bench failed: {failure}')
         return 1
     return report_bench(args, hardware_bench.format_report(results, config.task.T),

@@ -4,9 +4,10 @@ import argparse
 from pathlib import Path
 
 from crane_bag.reader import Bag
-from crane_bringup import orchestrate, replay, rerun
+from crane_bringup import replay, rerun
 from crane_bringup.cli.options import add_set_option, out_destination
 from crane_bringup.cli.output import error
+from crane_bringup.errors import GraphError
 from crane_core.registry import CONTROLLER_NAMES
 
 
@@ -14,7 +15,7 @@ def handle_rerun(args: argparse.Namespace, bag: Bag) -> int:
     out = Path(args.out)
     try:
         result = rerun.rerun(bag, args.controller, args.set, out)
-    except orchestrate.GraphError as failure:
+    except GraphError as failure:
         error(f'the re-run failed: {failure}')
         return 1
     tolerance = rerun.TOLERANCE if args.tolerance is None else args.tolerance
@@ -36,7 +37,7 @@ def handle(args: argparse.Namespace) -> int:
         count = replay.play(bag, options)
     except KeyboardInterrupt:
         return 130
-    except orchestrate.GraphError as failure:
+    except GraphError as failure:
         error(failure)
         return 1
     print(f'played {count} messages from {bag.path}')

@@ -10,11 +10,13 @@ from crane_bringup.cli.options import (add_bag_options, add_run_options, bag_of,
                                        load, out_destination, valid_namespace, with_alpha)
 from crane_bringup.cli.output import error, format_metrics, report_bag, write_move
 from crane_bringup.destinations import Destination
+from crane_bringup.errors import GraphError
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import ConfigError
 from crane_core.registry import CONTROLLER_NAMES, start_controller
 
 
-def run_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, object]:
+def run_options(args: argparse.Namespace) -> tuple[RunOptions, object]:
     """Check the run's input and clear the last run's bag; its RunOptions and configuration."""
     namespace = valid_namespace(args.namespace)
     config = load(args.scenario, with_alpha(args))
@@ -24,7 +26,7 @@ def run_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, objec
         if args.bag:
             raise ConfigError('--bag', args.bag, 'exists: a bag is never written over')
         shutil.rmtree(bag)                   # the last run's, as everything else in --out
-    return orchestrate.RunOptions(
+    return RunOptions(
         controller=args.controller, mode=args.mode,
         out=Path(args.out), bag=bag, namespace=namespace), config
 
@@ -42,7 +44,7 @@ def run_move(graph: orchestrate.Graph, label: str) -> int:
         with graph:
             graph.wait_connected()
             metrics, trajectory = graph.run_move()
-    except (orchestrate.GraphError, KeyboardInterrupt) as failure:
+    except (GraphError, KeyboardInterrupt) as failure:
         interrupted = isinstance(failure, KeyboardInterrupt)
         reason = 'interrupted (Ctrl-C or SIGTERM)' if interrupted else str(failure)
         error(f'the run failed: {reason}')
@@ -85,7 +87,7 @@ def handle(args: argparse.Namespace) -> int:
     options, config = run_options(args)
     try:
         graph = orchestrate.Graph(options, config, config_dir() / 'nodes.yaml')
-    except orchestrate.GraphError as failure:
+    except GraphError as failure:
         error(failure)
         return 1
     return run_move(graph, f'{args.controller} on {args.scenario or "crane.yaml"}')

@@ -7,11 +7,13 @@ SIGTERM (crane_bringup/service.py).
 import argparse
 from pathlib import Path
 
-from crane_bringup import orchestrate, service
+from crane_bringup import service
 from crane_bringup.cli.options import (add_set_option, config_dir, load, out_destination,
                                        valid_namespace)
 from crane_bringup.cli.output import error
 from crane_bringup.destinations import Destination
+from crane_bringup.errors import GraphError
+from crane_bringup.run_parameters import RunOptions
 from crane_core.config import ConfigError
 from crane_core.drive_emulator import load_drive_config
 from crane_core.registry import CONTROLLER_NAMES
@@ -19,7 +21,7 @@ from crane_core.registry import CONTROLLER_NAMES
 NAMESPACE_HELP = "the crane's namespace, as /crane1 (default: the root)"
 
 
-def up_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, str | None]:
+def up_options(args: argparse.Namespace) -> tuple[RunOptions, str | None]:
     """Check ``up``'s input; its RunOptions and the overlay of crane.yaml (a file or None)."""
     bag = Path(args.record) if args.record else None
     if bag is not None and bag.is_dir() and any(bag.iterdir()):
@@ -28,7 +30,7 @@ def up_options(args: argparse.Namespace) -> tuple[orchestrate.RunOptions, str | 
         raise ConfigError('--scenario', args.scenario, "is the simulator's: hardware mode "
                           'lays config/hardware.yaml over crane.yaml (use --set)')
     scenario = str(config_dir() / 'hardware.yaml') if args.hardware else args.scenario
-    return orchestrate.RunOptions(
+    return RunOptions(
         controller=args.controller, mode='realtime', out=Path(args.out),
         bag=bag, namespace=valid_namespace(args.namespace), hardware=args.hardware), scenario
 
@@ -42,7 +44,7 @@ def handle_up(args: argparse.Namespace) -> int:
 def handle_drive_emulator(args: argparse.Namespace) -> int:
     drive_file = Path(args.file) if args.file else config_dir() / 'drive_emulator.yaml'
     load_drive_config(drive_file)           # a bad file is named here, before anything starts
-    options = orchestrate.RunOptions(       # the drive's process: its out, domain, namespace
+    options = RunOptions(       # the drive's process: its out, domain, namespace
         controller='mpc', mode='realtime', out=Path(args.out),
         namespace=valid_namespace(args.namespace), hardware=True)
     return until_stopped(lambda: service.emulate_drive(options, drive_file))
@@ -52,7 +54,7 @@ def until_stopped(serve) -> int:
     """Return ``serve()``'s exit status; 1 saying why when its processes cannot start."""
     try:
         return serve()
-    except orchestrate.GraphError as failure:
+    except GraphError as failure:
         error(failure)
         return 1
 

@@ -3,15 +3,16 @@
 import argparse
 from pathlib import Path
 
-from crane_bringup import orchestrate, soak
+from crane_bringup import soak
 from crane_bringup.cli.options import add_out_option, config_dir, json_and_out
 from crane_bringup.cli.output import error, write_json
+from crane_bringup.errors import GraphError
 
 
 def handle(args: argparse.Namespace) -> int:
     try:
         result = soak.soak(config_dir(), Path(args.out), args.moves)
-    except orchestrate.GraphError as failure:         # the graph could not start
+    except GraphError as failure:         # the graph could not start
         error(failure)
         return 1
     except KeyboardInterrupt:                         # the graph was stopped on the way out
