@@ -1,0 +1,1 @@
+"""``./crane sweep``: thousands of batch moves across controllers, alphas and crane values."""
