@@ -108,3 +108,57 @@ def plot_moves(path: Path, *figure_args, **figure_options) -> None:
         figure.savefig(path, dpi=110)
     finally:
         plt.close(figure)
+
+
+def plot_trade_off(path: Path, title: str, runs: dict[float, np.ndarray],
+                   paper: dict[float, tuple[float | None, float | None]]) -> None:
+    """Write the energy / swing plane: each alpha's runs (rows of E [J], max |theta| [rad]).
+
+    The front is each alpha's mean over its runs (the crane values and disturbances swept),
+    joined in the order of alpha; ``paper`` gives the paper's (E, max swing) per alpha, a
+    None where it reports only the other, which is then a line.
+    """
+    figure, axis = plt.subplots(figsize=(7.0, 4.6))
+    try:
+        for alpha, points in sorted(runs.items()):
+            axis.scatter(points[:, 0], points[:, 1], s=10, alpha=0.6, label=f'alpha = {alpha:g}')
+        means = np.array([runs[alpha].mean(axis=0) for alpha in sorted(runs)]).reshape(-1, 2)
+        axis.plot(means[:, 0], means[:, 1], color='k', marker='o', linewidth=1.0,
+                  label='mean of each alpha')
+        for alpha, (energy, swing) in sorted(paper.items()):
+            text = f"paper, alpha = {alpha:g}"
+            if energy is not None and swing is not None:
+                axis.plot(energy, swing, marker='*', markersize=12, linestyle='', label=text)
+            elif energy is not None:
+                axis.axvline(energy, linestyle='--', linewidth=0.9, label=f'{text} (E only)')
+            elif swing is not None:
+                axis.axhline(swing, linestyle='--', linewidth=0.9, label=f'{text} (swing only)')
+        axis.set_xlabel('energy $E$ [J]')
+        axis.set_ylabel(r'largest swing $\max |\theta|$ [rad]')
+        axis.set_title(title)
+        axis.grid(True, linewidth=0.3)
+        axis.legend(loc='best', fontsize=8)
+        figure.tight_layout()
+        figure.savefig(path, dpi=110)
+    finally:
+        plt.close(figure)
+
+
+def plot_distributions(path: Path, title: str, label: str, values: dict[str, np.ndarray]) -> None:
+    """Write a box plot per group (name -> values), the runs drawn over it, on a log axis."""
+    figure, axis = plt.subplots(figsize=(7.0, 4.0))
+    try:
+        names = list(values)
+        axis.boxplot([values[name] for name in names], showfliers=False)
+        for position, name in enumerate(names, start=1):
+            spread = np.linspace(-0.15, 0.15, len(values[name])) if len(values[name]) > 1 else [0]
+            axis.scatter(position + np.asarray(spread), values[name], s=6, alpha=0.5)
+        axis.set_xticks(range(1, len(names) + 1), names)
+        axis.set_yscale('log')
+        axis.set_ylabel(label)
+        axis.set_title(title)
+        axis.grid(True, linewidth=0.3, which='both')
+        figure.tight_layout()
+        figure.savefig(path, dpi=110)
+    finally:
+        plt.close(figure)

@@ -33,7 +33,8 @@ def columns(spec: SweepSpec) -> list[str]:
     """Return the table's columns: the case's inputs, its outcome, metrics, solver figures."""
     keys = [*spec.grid, *(spec.random.values if spec.random else ())]
     return ['case_id', 'controller', 'alpha', 'scenario', *dict.fromkeys(keys), 'status',
-            'error', 'stop_reason', *METRIC_KEYS, *SOLVER_COLUMNS, 'wall_s']
+            'error', 'stop_reason', 'p_d_m', 'T_s', 'terminal_miss_m', *METRIC_KEYS,
+            *SOLVER_COLUMNS, 'wall_s']
 
 
 def solver_figures(reports) -> dict:
@@ -71,9 +72,11 @@ def run_case(config_dir: Path, case: Case, fixed: list[str]) -> dict:
         config = case_config(config_dir, case, fixed)
         controller = start_controller(case.controller, config, None, (0.0, 0.0, 0.0, 0.0))
         trajectory = simulate(config, controller)
-        row.update(compute_metrics(trajectory, config, config.mpc.alpha),
-                   **solver_figures(controller.reports), status='ok',
-                   stop_reason=trajectory.stop_reason or '')
+        metrics = compute_metrics(trajectory, config, config.mpc.alpha)
+        row.update(metrics, **solver_figures(controller.reports), status='ok',
+                   stop_reason=trajectory.stop_reason or '', p_d_m=config.task.p_d,
+                   T_s=config.task.T,
+                   terminal_miss_m=abs(metrics['final_position_m'] - config.task.p_d))
     except Exception as error:      # noqa: B902 (a failed case is a row, whatever failed)
         row.update(status='failed', error=' '.join(
             traceback.format_exception_only(type(error), error)).strip())
