@@ -126,7 +126,7 @@ def plot_trade_off(path: Path, title: str, runs: dict[float, np.ndarray],
         axis.plot(means[:, 0], means[:, 1], color='k', marker='o', linewidth=1.0,
                   label='mean of each alpha')
         for alpha, (energy, swing) in sorted(paper.items()):
-            text = f"paper, alpha = {alpha:g}"
+            text = f'paper, alpha = {alpha:g}'
             if energy is not None and swing is not None:
                 axis.plot(energy, swing, marker='*', markersize=12, linestyle='', label=text)
             elif energy is not None:
