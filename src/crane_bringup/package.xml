@@ -26,10 +26,12 @@
   <exec_depend>python3-hypothesis</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- PyPI only (rosdep has no key, nor a -pip one; pinned in requirements.txt): osqp clarabel -->
+  <!-- PyPI only (no rosdep key found; Debian's python3-distributed lags; pinned in requirements.txt): distributed -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- PyPI only, for the tests (no rosdep key; pinned in requirements.txt): rosbags -->

@@ -5,7 +5,7 @@ package_name = 'crane_bringup'
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name, package_name + '.cli'],
+    packages=[package_name, package_name + '.cli', package_name + '.sweep'],
     package_data={package_name: ['templates/*.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

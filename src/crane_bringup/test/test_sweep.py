@@ -5,6 +5,7 @@ from distributed import LocalCluster
 import pytest
 import yaml
 
+from crane_bringup import cli
 from crane_bringup.sweep.report import sweep_report
 from crane_bringup.sweep.runner import RESULTS, run_sweep, TIMING_COLUMNS
 from crane_bringup.sweep.spec import cases, load_spec
@@ -129,3 +130,19 @@ def test_the_report_lists_the_worst_and_failed_cases_with_their_commands(tmp_pat
                f'sensing.ideal=true --set metrics.hold_window=0.5')
     assert command in document.split('## The')[1].splitlines()[2]
     assert document.count('--set task.p_d=50.0') == 2      # the failed cases
+
+
+def test_the_commands_run_a_sweep_and_report_it(tmp_path, capsys):
+    spec = write_spec(tmp_path / 'spec.yaml', SMALL)
+    out = tmp_path / 'out'
+    assert cli.main(['sweep', str(spec), '--workers', '2', '--out', str(out)]) == 1  # 2 failed
+    assert len(table(out)) == 6
+    assert cli.main(['sweep', str(spec), '--out', str(out)]) == 1      # nothing left to run
+    assert cli.main(['sweep-report', str(out)]) == 0
+    assert (out / 'sweep-report.md').is_file()
+    bad = write_spec(tmp_path / 'bad.yaml', {**SMALL, 'alphas': [2.0]})
+    assert cli.main(['sweep', str(bad), '--out', str(tmp_path / 'bad')]) == 2
+    assert f'{bad}: alphas:' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as refused:
+        cli.main(['sweep', str(spec), '--workers', '0'])
+    assert refused.value.code == 2

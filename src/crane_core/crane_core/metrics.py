@@ -223,3 +223,23 @@ class EstimatedMoveMetrics:
         if end_sample - self.start_sample >= full:
             return compute_metrics(trajectory, self.config, self.alpha)
         return partial_metrics(trajectory, self.config, self.alpha)
+
+
+def solver_summary(reports) -> dict:
+    """Per-period solver figures of an MPC run (the start-of-move plan counted apart).
+
+    ``reports``: a solving controller's ``reports``, one per command; those of the hold
+    after T (status 'hold') are left out.
+    """
+    periods = [r for r in reports if r.status != 'hold']
+    times = sorted(r.solve_time_s for r in periods[1:])
+    return {
+        'periods': len(periods),
+        'softened_periods': [round(r.time, 6) for r in periods if r.softened],
+        'statuses': sorted({r.status for r in periods}),
+        'start_plan_ms': 1e3 * periods[0].solve_time_s,
+        'start_plan_rounds': periods[0].convexification_rounds,
+        'median_solve_ms': 1e3 * times[len(times) // 2] if times else None,
+        'max_solve_ms': 1e3 * times[-1] if times else None,
+        'max_iterations': max((r.iterations for r in periods[1:]), default=None),
+    }

@@ -13,7 +13,7 @@ import sys
 
 from crane_bag.metadata import BagError
 from crane_bringup.cli import (bag, bench, clients, faults, fuzz, hosts, replay, report,
-                               reproduce, run, service, simulate, soak, tune)
+                               reproduce, run, service, simulate, soak, sweep, tune)
 from crane_bringup.destinations import check_writable
 from crane_core.config import ConfigError
 from crane_core.controller import InfeasibleTaskError
@@ -23,7 +23,7 @@ REGISTRATIONS = (run.register_demo, simulate.register, run.register, reproduce.r
                  bench.register, bag.register, replay.register, clients.register,
                  report.register, faults.register, fuzz.register, soak.register,
                  service.register, clients.register_service_clients, hosts.register,
-                 tune.register)
+                 sweep.register, tune.register)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -6,25 +6,9 @@ from pathlib import Path
 from crane_bringup.cli.options import add_run_options, load, out_destination, with_alpha
 from crane_bringup.cli.output import error, format_metrics, write_json, write_move
 from crane_core.config import CraneConfig
-from crane_core.metrics import compute_metrics
+from crane_core.metrics import compute_metrics, solver_summary
 from crane_core.registry import CONTROLLER_NAMES, start_controller
 from crane_core.simulation import simulate
-
-
-def solver_summary(reports) -> dict:
-    """Per-period solver figures of an MPC run (the start-of-move plan counted apart)."""
-    periods = [r for r in reports if r.status != 'hold']
-    times = sorted(r.solve_time_s for r in periods[1:])
-    return {
-        'periods': len(periods),
-        'softened_periods': [round(r.time, 6) for r in periods if r.softened],
-        'statuses': sorted({r.status for r in periods}),
-        'start_plan_ms': 1e3 * periods[0].solve_time_s,
-        'start_plan_rounds': periods[0].convexification_rounds,
-        'median_solve_ms': 1e3 * times[len(times) // 2] if times else None,
-        'max_solve_ms': 1e3 * times[-1] if times else None,
-        'max_iterations': max((r.iterations for r in periods[1:]), default=None),
-    }
 
 
 def run_batch(controller_name: str, config: CraneConfig, out: Path):

@@ -14,7 +14,7 @@ import shlex
 import numpy as np
 
 from crane_bringup.plots import plot_distributions, plot_trade_off
-from crane_bringup.reproduce import PAPER
+from crane_bringup.reproduce_paper import PAPER
 from crane_bringup.sweep.runner import RESULTS, SPEC_COPY
 from crane_bringup.sweep.spec import SweepSpec
 from crane_core.config import ConfigError

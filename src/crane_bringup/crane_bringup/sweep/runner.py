@@ -10,7 +10,6 @@ cases whose rows are there. A case that fails is a row with its error.
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
 import csv
-import json
 import os
 from pathlib import Path
 import time as wall
@@ -18,7 +17,7 @@ import traceback
 
 from crane_bringup.sweep.spec import Case, cases, load_spec, SweepSpec
 from crane_core.config import ConfigError, load_config
-from crane_core.metrics import compute_metrics, METRIC_KEYS
+from crane_core.metrics import compute_metrics, METRIC_KEYS, solver_summary
 from crane_core.registry import start_controller
 from crane_core.simulation import simulate
 
@@ -38,18 +37,12 @@ def columns(spec: SweepSpec) -> list[str]:
 
 
 def solver_figures(reports) -> dict:
-    """Per-period solver figures of a run (the start-of-move plan apart); {} without reports."""
-    periods = [report for report in reports if report.status != 'hold']
-    if not periods:
+    """Return a run's solver columns (``SOLVER_COLUMNS``); {} for a controller without."""
+    if not reports:
         return {}
-    times = sorted(report.solve_time_s for report in periods[1:])
-    return {'periods': len(periods),
-            'softened_periods': sum(report.softened for report in periods),
-            'max_iterations': max((report.iterations for report in periods[1:]), default=None),
-            'start_plan_rounds': periods[0].convexification_rounds,
-            'start_plan_ms': 1e3 * periods[0].solve_time_s,
-            'median_solve_ms': 1e3 * times[len(times) // 2] if times else None,
-            'max_solve_ms': 1e3 * times[-1] if times else None}
+    summary = solver_summary(reports)
+    return {**{key: summary[key] for key in SOLVER_COLUMNS},
+            'softened_periods': len(summary['softened_periods'])}
 
 
 def case_config(config_dir: Path, case: Case, fixed: list[str]):
@@ -106,10 +99,10 @@ class ResultTable:
         if new:
             self.writer.writeheader()
 
-    def _recovered(self) -> set[str]:
-        """Return the ids of the cases done; a row cut short by a crash is dropped."""
+    def _recovered(self) -> dict[str, str]:
+        """Return the status of each case done, by id; a row cut short by a crash is dropped."""
         if not self.path.exists():
-            return set()
+            return {}
         with self.path.open(newline='') as stream:
             reader = csv.reader(stream)
             header = next(reader, None)
@@ -119,7 +112,8 @@ class ResultTable:
         with self.path.open('w', newline='') as stream:
             writer = csv.writer(stream)
             writer.writerows([self.columns, *rows])
-        return {row[0] for row in rows}
+        status = self.columns.index('status')
+        return {row[0]: row[status] for row in rows}
 
     def add(self, row: dict) -> None:
         self.writer.writerow({key: cell(value) for key, value in row.items()})
@@ -130,27 +124,47 @@ class ResultTable:
         self.stream.close()
 
 
-def _local(todo: list[Case], config_dir: Path, fixed: list[str], workers: int):
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_case, config_dir, case, fixed): case for case in todo}
-        for future in as_completed(futures):
-            yield futures[future], future
+class _Finished:
+    """The cases run, yielded with their futures as they finish; ``len`` is their number."""
 
+    def __init__(self, todo: list[Case], config_dir: Path, fixed: list[str],
+                 workers: int | None, scheduler: str | None):
+        self.todo, self.config_dir, self.fixed = todo, config_dir, fixed
+        self.workers, self.scheduler = workers or os.cpu_count() or 1, scheduler
 
-def _dask(todo: list[Case], config_dir: Path, fixed: list[str], address: str):
-    from distributed import as_completed as dask_completed, Client   # only with --scheduler
-    with Client(address, timeout='30s') as client:
-        futures = {client.submit(run_case, config_dir, case, fixed, key=f'case-{case.case_id}'):
-                   case for case in todo}
-        for future in dask_completed(futures):
-            yield futures[future], future
+    def __len__(self) -> int:
+        return len(self.todo)
+
+    def __iter__(self):
+        return self._dask() if self.scheduler else self._local()
+
+    def _local(self):
+        with ProcessPoolExecutor(max_workers=self.workers) as pool:
+            futures = {pool.submit(run_case, self.config_dir, case, self.fixed): case
+                       for case in self.todo}
+            for future in as_completed(futures):
+                yield futures[future], future
+
+    def _dask(self):
+        from distributed import as_completed as dask_completed, Client   # --scheduler only
+        with Client(self.scheduler, timeout='30s') as client:
+            futures = {client.submit(run_case, self.config_dir, case, self.fixed,
+                                     key=f'case-{case.case_id}'): case for case in self.todo}
+            for future in dask_completed(futures):
+                yield futures[future], future
+
+    def described(self) -> str:
+        return (f'the Dask scheduler {self.scheduler}' if self.scheduler
+                else f'{self.workers} local worker process{"es" if self.workers > 1 else ""}')
 
 
 def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
-              scheduler: str | None = None, progress=lambda total, done: lambda: None) -> dict:
-    """Run the cases of the spec not yet in ``out``; return counts (cases, skipped, failed).
+              scheduler: str | None = None, progress=lambda finished: finished) -> dict:
+    """Run the cases of the spec not yet in ``out``; return counts and the throughput.
 
-    ``progress(total, done)`` returns a callable advanced once per finished case (a bar).
+    ``failed`` counts the table's failed cases, those of an earlier start included.
+
+    ``progress`` wraps the finished cases as they come (a bar; it may take their ``len``).
     """
     spec = load_spec(spec_path)
     config_dir = Path(os.environ.get('CRANE_CONFIG_DIR', 'config')).resolve()
@@ -164,21 +178,21 @@ def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
                           f'{spec_path}: give another --out, or remove it to start again')
     table = ResultTable(out, spec)
     kept.write_text(spec.model_dump_json(indent=2) + '\n')
-    todo = [case for case in every if case.case_id not in table.done]
-    failed = 0
-    runner = (_dask(todo, config_dir, spec.set, scheduler) if scheduler
-              else _local(todo, config_dir, spec.set, workers or os.cpu_count() or 1))
-    advance = progress(len(every), len(every) - len(todo))
+    finished = _Finished([case for case in every if case.case_id not in table.done],
+                         config_dir, spec.set, workers, scheduler)
+    failed = sum(status != 'ok' for status in table.done.values())
+    started = wall.perf_counter()
     try:
-        for case, future in runner:
+        for case, future in progress(finished):
             try:
                 row = future.result()
             except Exception as error:      # noqa: B902 (a worker died: the case's row says so)
                 row = {**inputs(case), 'status': 'failed', 'error': repr(error)}
             failed += row['status'] != 'ok'
             table.add(row)
-            advance()
     finally:
         table.close()
-    return {'cases': len(every), 'skipped': len(every) - len(todo), 'failed': failed,
-            'results': str(table.path), 'spec': json.loads(spec.model_dump_json())}
+    elapsed = wall.perf_counter() - started
+    return {'cases': len(every), 'skipped': len(every) - len(finished), 'failed': failed,
+            'cases_per_s': len(finished) / elapsed if finished.todo else 0.0,
+            'executor': finished.described(), 'results': str(table.path)}
