@@ -59,7 +59,7 @@ class LinkWatch(SpunNode):
             self._notify()
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        for status in message.status:
+        for status in self.crane_statuses(message):
             values = {item.key: item.value for item in status.values}
             if status.name == 'crane_drive':
                 self.drive = values

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
 from crane_core.config import CraneConfig
-from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
+from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, of_crane, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
 from crane_ros.parameters import NODE_PARAMETERS
 
@@ -82,6 +82,11 @@ class SpunNode:
     def _spin(self) -> None:
         while not self.closing:
             self.executor.spin_once(timeout_sec=CHECK_S)      # sees ``closing`` this often
+
+    def crane_statuses(self, message: DiagnosticArray) -> list:
+        """Return the statuses of a /diagnostics message that are this node's crane's."""
+        return [status for status in message.status
+                if of_crane(status, self.node.get_namespace())]
 
     def _notify(self) -> None:
         with self.changed:
@@ -200,7 +205,7 @@ class Monitor(SpunNode):
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
         self._notify()
-        for status in message.status:
+        for status in self.crane_statuses(message):
             values = {value.key: value.value for value in status.values}
             self.health[status.name] = values
             errors = self.errors.get(status.name, ())

@@ -18,6 +18,7 @@ from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 from crane_bringup.errors import GraphError
 from crane_bringup.run_parameters import CONTROLLER, DRIVE_EMULATOR, EXECUTABLES, RECORDER, \
     RunOptions
+from crane_ros.topics import CLOCK_TOPIC
 
 STOP_WAIT_S = 5.0
 CONTROLLER_STOP_WAIT_S = 10.0   # its braking takes v / a_max (2 s from v_max) and a settling
@@ -76,7 +77,9 @@ class Processes:
                           *parameters):
             arguments += ['-p', parameter]
         if options.namespace:
-            arguments += ['-r', f'__ns:={options.namespace}']
+            # the crane's own sim time: cranes in one domain would otherwise share /clock
+            arguments += ['-r', f'__ns:={options.namespace}',
+                          '-r', f'{CLOCK_TOPIC}:={options.namespace}{CLOCK_TOPIC}']
         for source, target in self.remaps.get(name, {}).items():
             arguments += ['-r', f'{source}:={target}']
         mode = 'a' if name in self.running else 'w'         # a restart: its log goes on

@@ -18,9 +18,7 @@ from crane_bringup.errors import GraphError
 from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
 from crane_ros.messages import LATCHED_QOS
-from crane_ros.topics import message_class, profile_from_dict
-
-CLOCK_TOPIC = '/clock'
+from crane_ros.topics import CLOCK_TOPIC, message_class, profile_from_dict
 
 
 @dataclass

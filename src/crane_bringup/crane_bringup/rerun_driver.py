@@ -13,11 +13,11 @@ from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
 from crane_bringup.monitor import CHECK_S, SpunNode
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
-from crane_bringup.replay import CLOCK_TOPIC
 from crane_bringup.rerun_recording import COMMAND_TOPICS, PACING, Recorded
 from crane_core.config import CraneConfig
 from crane_ros.messages import (AcceptedMove, EVERY_MEASUREMENT_QOS, LATCHED_QOS, RELIABLE_QOS,
                                 SampleClock)
+from crane_ros.topics import CLOCK_TOPIC
 
 # realtime: the fresh estimator's input, the recorded commands (its cmd/accel remapped here)
 RECORDED_COMMANDS = 'rerun/recorded/cmd/accel'
@@ -76,7 +76,7 @@ class RerunDriver(SpunNode):
         self._start()
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        for status in message.status:
+        for status in self.crane_statuses(message):
             if status.name == 'crane_controller':
                 values = {value.key: value.value for value in status.values}
                 if 'estimate_sample' in values:

@@ -42,7 +42,7 @@ SIMULATION_LINKS = (
     Link('measurements', 'crane_sensors', ('crane_estimator',)),
     Link('estimate', 'crane_estimator', ('crane_controller',)),
     Link('cmd/accel', 'crane_controller', ('crane_estimator',)),
-    Link('/clock', 'crane_plant', ()),
+    Link('clock', 'crane_plant', ()),          # /clock, or NAMESPACE/clock (processes.py)
 )
 HARDWARE_LINKS = (
     Link('measurements', None, ('crane_estimator',)),
@@ -134,7 +134,7 @@ class StatusClient(GraphClient):
         self._start()
 
     def _on_diagnostics(self, message: DiagnosticArray) -> None:
-        for status in message.status:
+        for status in self.crane_statuses(message):
             if status.name in NODE_PARAMETERS:
                 self.diagnostics[status.name] = status
         self._notify()

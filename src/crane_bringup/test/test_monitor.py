@@ -3,7 +3,7 @@
 from pathlib import Path
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -68,6 +68,20 @@ def test_each_node_keeps_its_latest_distinct_errors(monitor):
     assert len(set(errors)) == ERRORS_KEPT
     assert monitor.last_error('crane_recorder') == 'disk full'
     assert monitor.last_error('crane_sensors') is None
+
+
+def test_the_statuses_of_another_crane_in_the_domain_are_not_this_ones(monitor):
+    def report(crane: str, misses: int) -> None:
+        monitor._on_diagnostics(DiagnosticArray(status=[DiagnosticStatus(
+            level=DiagnosticStatus.OK, name='crane_controller', hardware_id=crane,
+            message='mpc running', values=[KeyValue(key='deadline_misses',
+                                                    value=str(misses))])]))
+    report('/crane2', 7)                               # a crane in a namespace
+    assert monitor.counter('deadline_misses') == 0
+    report('/', 2)                                     # this monitor's: the root's
+    assert monitor.counter('deadline_misses') == 2
+    report('', 3)                                      # a status that names no crane
+    assert monitor.counter('deadline_misses') == 3
 
 
 @pytest.fixture

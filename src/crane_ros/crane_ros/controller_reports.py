@@ -5,11 +5,11 @@ commands' loop: the ``plan`` topic and ``/diagnostics``, whose ``instant`` and
 ``estimate_sample`` say which estimate each command came from (a realtime re-run feeds it).
 """
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from crane_ros.controller_goals import CANCELLED
-from crane_ros.messages import JOINTS
+from crane_ros.messages import JOINTS, node_status
 
 
 class ControllerReports:
@@ -87,7 +87,5 @@ class ControllerReports:
     def _publish_health(self, stamp, level: bytes, message: str, values: dict) -> None:
         array = DiagnosticArray()
         array.header.stamp = stamp
-        array.status.append(DiagnosticStatus(
-            level=level, name=self.get_name(), message=message,
-            values=[KeyValue(key=key, value=str(value)) for key, value in values.items()]))
+        array.status.append(node_status(self, level, message, values))
         self.diagnostics.publish(array)

@@ -184,6 +184,23 @@ def ground_truth(data: bytes, clock: SampleClock):
     return clock.sample_at(message.stamp_ns), state, effort
 
 
+def node_status(node, level: bytes, message: str, values: dict) -> DiagnosticStatus:
+    """Return a node's status for /diagnostics: its name, its crane's namespace as hardware_id.
+
+    Every crane in a domain reports on the one /diagnostics; the namespace (``/crane1``, or
+    ``/`` at the root) tells a crane's statuses from another's (``of_crane``).
+    """
+    return DiagnosticStatus(level=level, name=node.get_name(), message=message,
+                            hardware_id=node.get_namespace(),
+                            values=[KeyValue(key=key, value=str(value))
+                                    for key, value in values.items()])
+
+
+def of_crane(status: DiagnosticStatus, namespace: str) -> bool:
+    """Say whether a /diagnostics status is of the crane in ``namespace`` (or says no crane)."""
+    return status.hardware_id in ('', namespace or '/')
+
+
 def all_finite(values) -> bool:
     return all(math.isfinite(x) for x in values)
 

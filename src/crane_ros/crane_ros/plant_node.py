@@ -45,6 +45,7 @@ from crane_ros.messages import (accepted_move, joint_state, LATCHED_QOS,
                                 metrics_status, RELIABLE_QOS, SampleClock, STATE_QOS)
 from crane_ros.runtime import (CraneNode, declare, Health, load_crane_config, main_for,
                                steady_clock)
+from crane_ros.topics import CLOCK_TOPIC
 
 HEARTBEAT_S = 0.2
 CLOCK_PERIOD_S = 0.01      # /clock, actuating_force and disturbance: 100 Hz of sim time
@@ -87,7 +88,7 @@ class PlantNode(CraneNode):
                                                      RELIABLE_QOS)
         self.disturbance_publisher = self.create_publisher(WrenchStamped, 'disturbance',
                                                            RELIABLE_QOS)
-        self.clock_publisher = self.create_publisher(Clock, '/clock', LATCHED_QOS)
+        self.clock_publisher = self.create_publisher(Clock, CLOCK_TOPIC, LATCHED_QOS)
         self.metrics_publisher = self.create_publisher(DiagnosticStatus, 'move/metrics',
                                                        LATCHED_QOS)
         if self.command_input == 'acceleration':

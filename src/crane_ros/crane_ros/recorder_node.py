@@ -21,7 +21,7 @@ from pathlib import Path
 import threading
 import time as wall
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.experimental import EventsExecutor
@@ -31,7 +31,7 @@ from rclpy.serialization import deserialize_message
 from crane_bag.metadata import BagError
 from crane_bag.writer import BagWriter
 from crane_core.config import ConfigError
-from crane_ros.messages import metrics_of, RELIABLE_QOS
+from crane_ros.messages import metrics_of, node_status, RELIABLE_QOS
 from crane_ros.runtime import (bad_input_exits, declare, SPIN_TIMEOUT_S, steady_clock,
                                stop_on_signals)
 from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
@@ -157,10 +157,8 @@ class RecorderNode(Node):
         level = DiagnosticStatus.ERROR if self.error else DiagnosticStatus.OK
         values = {'bag': str(self.directory), 'received': self.received,
                   'dropped': self.dropped, 'waiting_for': ','.join(self.waiting_for)}
-        status = DiagnosticStatus(
-            level=level, name=self.get_name(), message=self.error or 'recording',
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
+        array = DiagnosticArray(status=[node_status(self, level, self.error or 'recording',
+                                                    values)])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics.publish(array)
 

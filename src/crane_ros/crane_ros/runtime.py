@@ -9,7 +9,7 @@ import sys
 import threading
 import time as wall
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 import rclpy
@@ -24,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 from crane_core.config import (build_config, config_document, config_value, ConfigError,
                                CraneConfig, read_config)
 from crane_core.plant import ParameterSchedule
-from crane_ros.messages import SampleClock
+from crane_ros.messages import node_status, SampleClock
 from crane_ros.parameters import (check_parameters_file, config_backed, NODE_PARAMETERS,
                                   SHARED)
 
@@ -75,10 +75,8 @@ class Health:
 
     def publish(self) -> None:
         level = DiagnosticStatus.WARN if any(self.counters.values()) else DiagnosticStatus.OK
-        status = DiagnosticStatus(
-            level=level, name=self._node.get_name(), message='running',
-            values=[KeyValue(key=k, value=str(v)) for k, v in self.counters.items()])
-        array = DiagnosticArray(status=[status])
+        array = DiagnosticArray(status=[node_status(self._node, level, 'running',
+                                                    self.counters)])
         array.header.stamp = self._node.get_clock().now().to_msg()
         self._publisher.publish(array)
 

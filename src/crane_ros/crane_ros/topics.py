@@ -11,12 +11,15 @@ from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 
+# sim time, which rclpy takes from this absolute name; a namespaced crane's nodes are remapped
+# to NAMESPACE/clock (crane_bringup.processes), so that cranes in one domain keep their own
+CLOCK_TOPIC = '/clock'
 RECORDED_BY_DEFAULT = [
     'state', 'actuating_force', 'disturbance', 'measurements', 'estimate', 'cmd/accel',
-    'cmd/force', 'cmd/velocity', 'plan', 'goal/status', 'move/metrics', '/clock',
+    'cmd/force', 'cmd/velocity', 'plan', 'goal/status', 'move/metrics', CLOCK_TOPIC,
     '/diagnostics', '/parameter_events']
 RECORDED_IN_HARDWARE_MODE = [topic for topic in RECORDED_BY_DEFAULT if topic not in (
-    'actuating_force', 'disturbance', 'move/metrics', '/clock')]
+    'actuating_force', 'disturbance', 'move/metrics', CLOCK_TOPIC)]
 RECORDER_DEPTH = 1000      # history of a best-effort recording subscription
 
 
