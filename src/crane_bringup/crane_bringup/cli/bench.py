@@ -7,7 +7,7 @@ the report and writes the figures with ``--json``.
 import argparse
 from pathlib import Path
 
-from crane_bringup import hardware_bench, realtime_bench, recording_bench
+from crane_bringup import cranes_bench, hardware_bench, realtime_bench, recording_bench
 from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
                                        json_destination, load)
 from crane_bringup.cli.output import error, write_json
@@ -82,15 +82,29 @@ def hardware(args: argparse.Namespace) -> int:
                         hardware_bench.summary(results))
 
 
+def cranes(args: argparse.Namespace) -> int:
+    """N cranes in one domain, the move at once; exit status 1 when one of them failed."""
+    if args.cranes < 1:
+        raise ConfigError('--cranes', str(args.cranes), 'must be at least 1')
+    try:
+        result = cranes_bench.measure(args.cranes, load(None, args.set), Path(args.out))
+    except GraphError as failure:
+        error(f'the bench failed: {failure}')
+        return 1
+    report_bench(args, cranes_bench.format_report(result), result)
+    return 0 if result['all_succeeded'] else 1
+
+
 def handle(args: argparse.Namespace) -> int:
     mode = (recording if args.recording else realtime if args.realtime
-            else hardware if args.hardware else solver_bench)
+            else hardware if args.hardware else cranes if args.cranes is not None
+            else solver_bench)
     return mode(args)
 
 
 def destinations(args: argparse.Namespace):
     return (json_and_out(args) if args.recording or args.realtime or args.hardware
-            else json_destination(args))
+            or args.cranes is not None else json_destination(args))
 
 
 def register(commands) -> None:
@@ -105,6 +119,9 @@ def register(commands) -> None:
     mode.add_argument('--realtime', action='store_true',
                       help='instead: the demo move in realtime, RUNS times: terminal errors, '
                       'deadline misses and how late the commands reach the drive')
+    mode.add_argument('--cranes', type=int, metavar='N',
+                      help='instead: N simulated cranes (./crane up in namespaces) in one '
+                      'domain, in realtime, the move at once: success and deadline misses')
     mode.add_argument('--hardware', action='store_true',
                       help='instead: hardware mode against the drive emulator, MOVES of the '
                       'nominal task there and back: errors at T + 1 s')
@@ -114,5 +131,6 @@ def register(commands) -> None:
     parser.add_argument('--load', type=int, default=0,
                         help='--realtime: processes that keep cores busy meanwhile')
     parser.add_argument('--out', default='out/bench',
-                        help='--recording, --realtime, --hardware: output directory')
+                        help='--recording, --realtime, --hardware, --cranes: output '
+                        'directory')
     parser.set_defaults(handler=handle, destinations=destinations)
