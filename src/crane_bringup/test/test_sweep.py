@@ -92,7 +92,8 @@ def test_one_and_two_workers_and_dask_give_the_same_rows(tmp_path):
     assert table(tmp_path / 'two') == rows
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
-        run_sweep(spec, tmp_path / 'dask', scheduler=cluster.scheduler_address)
+        dask = run_sweep(spec, tmp_path / 'dask', scheduler=cluster.scheduler_address)
+    assert dask['executor'] == f'the Dask scheduler {cluster.scheduler_address}'
     assert table(tmp_path / 'dask') == rows
 
 

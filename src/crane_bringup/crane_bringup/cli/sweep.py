@@ -21,7 +21,8 @@ def handle(args: argparse.Namespace) -> int:
                        lambda cases: bar(cases, 'sweep', total=len(cases), unit='case'))
     print(f'{result["cases"]} cases: {result["skipped"]} done before, '
           f'{result["cases"] - result["skipped"]} run now, {result["failed"]} failed; '
-          f'{result["cases_per_s"]:.3g} cases/s on {result["executor"]}')
+          f'{result["cases_per_s"]:.3g} cases/s on {result["executor"]} (ready in '
+          f'{result["start_s"]:.1f} s)')
     print(f'wrote {result["results"]}')
     return 1 if result['failed'] else 0
 
@@ -40,7 +41,8 @@ def register(commands) -> None:
     parser.add_argument('--workers', type=workers, default=None, metavar='N',
                         help='worker processes (default: the number of cores)')
     parser.add_argument('--scheduler', metavar='ADDRESS', help='run the cases on this Dask '
-                        'scheduler (tcp://host:8786) instead of a local pool')
+                        'scheduler (tcp://host:8786) instead of a local pool; local: on a Dask '
+                        'LocalCluster of --workers processes here')
     parser.add_argument('--out', default='out/sweep', help='results directory; a sweep '
                         'started again on it skips the cases done (default out/sweep)')
     parser.set_defaults(handler=handle, destinations=out_destination)

@@ -9,6 +9,7 @@ cases whose rows are there. A case that fails is a row with its error.
 """
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
+import contextlib
 import csv
 import os
 from pathlib import Path
@@ -16,7 +17,7 @@ import time as wall
 import traceback
 
 from crane_bringup.sweep.spec import Case, cases, load_spec, SweepSpec
-from crane_core.config import ConfigError, load_config
+from crane_core.config import build_config, ConfigError, read_config_documents
 from crane_core.metrics import compute_metrics, METRIC_KEYS, solver_summary
 from crane_core.registry import start_controller
 from crane_core.simulation import simulate
@@ -25,6 +26,7 @@ SOLVER_COLUMNS = ('periods', 'softened_periods', 'max_iterations', 'start_plan_r
                   'start_plan_ms', 'median_solve_ms', 'max_solve_ms')
 TIMING_COLUMNS = ('start_plan_ms', 'median_solve_ms', 'max_solve_ms', 'wall_s')
 RESULTS = 'results.csv'
+LOCAL_CLUSTER = 'local'      # --scheduler local: a Dask LocalCluster on this machine
 SPEC_COPY = 'spec.json'
 
 
@@ -45,10 +47,14 @@ def solver_figures(reports) -> dict:
             'softened_periods': len(summary['softened_periods'])}
 
 
-def case_config(config_dir: Path, case: Case, fixed: list[str]):
-    """Build a case's configuration from crane.yaml, its scenario and its overrides."""
-    overlays = [config_dir / 'scenarios' / f'{case.scenario}.yaml'] if case.scenario else []
-    return load_config(config_dir / 'crane.yaml', overlays, case.overrides(fixed))
+def scenario_documents(config_dir: Path, scenarios: list[str | None]) -> dict:
+    """Read crane.yaml and each scenario once: scenario -> its documents, in layering order.
+
+    A case is built from them where it runs, so a worker needs no configuration files.
+    """
+    return {scenario: read_config_documents(
+        config_dir / 'crane.yaml', [config_dir / 'scenarios' / f'{scenario}.yaml']
+        if scenario else []) for scenario in scenarios}
 
 
 def inputs(case: Case) -> dict:
@@ -57,12 +63,15 @@ def inputs(case: Case) -> dict:
             'scenario': case.scenario or '', **dict(case.values)}
 
 
-def run_case(config_dir: Path, case: Case, fixed: list[str]) -> dict:
-    """Simulate one case; its row (inputs, outcome, metrics, solver figures). Never raises."""
+def run_case(documents: list, case: Case, fixed: list[str]) -> dict:
+    """Simulate one case; its row (inputs, outcome, metrics, solver figures). Never raises.
+
+    ``documents``: those of the case's scenario (``scenario_documents``).
+    """
     row = inputs(case)
     started = wall.perf_counter()
     try:
-        config = case_config(config_dir, case, fixed)
+        config = build_config(documents, case.overrides(fixed))
         controller = start_controller(case.controller, config, None, (0.0, 0.0, 0.0, 0.0))
         trajectory = simulate(config, controller)
         metrics = compute_metrics(trajectory, config, config.mpc.alpha)
@@ -127,10 +136,11 @@ class ResultTable:
 class _Finished:
     """The cases run, yielded with their futures as they finish; ``len`` is their number."""
 
-    def __init__(self, todo: list[Case], config_dir: Path, fixed: list[str],
+    def __init__(self, todo: list[Case], documents: dict, fixed: list[str],
                  workers: int | None, scheduler: str | None):
-        self.todo, self.config_dir, self.fixed = todo, config_dir, fixed
+        self.todo, self.documents, self.fixed = todo, documents, fixed
         self.workers, self.scheduler = workers or os.cpu_count() or 1, scheduler
+        self.ready: float | None = None         # when the workers could take the first case
 
     def __len__(self) -> int:
         return len(self.todo)
@@ -140,38 +150,52 @@ class _Finished:
 
     def _local(self):
         with ProcessPoolExecutor(max_workers=self.workers) as pool:
-            futures = {pool.submit(run_case, self.config_dir, case, self.fixed): case
-                       for case in self.todo}
+            self.ready = wall.perf_counter()
+            futures = {pool.submit(run_case, self.documents[case.scenario], case, self.fixed):
+                       case for case in self.todo}
             for future in as_completed(futures):
                 yield futures[future], future
 
     def _dask(self):
-        from distributed import as_completed as dask_completed, Client   # --scheduler only
-        with Client(self.scheduler, timeout='30s') as client:
-            futures = {client.submit(run_case, self.config_dir, case, self.fixed,
+        # imported here: Dask takes a second to import, only --scheduler needs it
+        from distributed import as_completed as dask_completed, Client, LocalCluster
+        with contextlib.ExitStack() as stack:
+            address = self.scheduler
+            if address == LOCAL_CLUSTER:
+                address = stack.enter_context(LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None)).scheduler_address
+            client = stack.enter_context(Client(address, timeout='30s'))
+            self.ready = wall.perf_counter()
+            futures = {client.submit(run_case, self.documents[case.scenario], case, self.fixed,
                                      key=f'case-{case.case_id}'): case for case in self.todo}
             for future in dask_completed(futures):
                 yield futures[future], future
 
     def described(self) -> str:
-        return (f'the Dask scheduler {self.scheduler}' if self.scheduler
-                else f'{self.workers} local worker process{"es" if self.workers > 1 else ""}')
+        processes = f'{self.workers} worker process{"es" if self.workers > 1 else ""}'
+        return (f'a Dask LocalCluster of {processes}' if self.scheduler == LOCAL_CLUSTER
+                else f'the Dask scheduler {self.scheduler}' if self.scheduler
+                else f'{processes} of a local pool')
 
 
 def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
               scheduler: str | None = None, progress=lambda finished: finished) -> dict:
     """Run the cases of the spec not yet in ``out``; return counts and the throughput.
 
+    ``cases_per_s`` counts from when the workers were ready (``start_s`` after the start).
+
     ``failed`` counts the table's failed cases, those of an earlier start included.
 
     ``progress`` wraps the finished cases as they come (a bar; it may take their ``len``).
     """
     spec = load_spec(spec_path)
-    config_dir = Path(os.environ.get('CRANE_CONFIG_DIR', 'config')).resolve()
+    config_dir = Path(os.environ.get('CRANE_CONFIG_DIR', 'config'))
+    documents = scenario_documents(config_dir, spec.scenarios)
     every = cases(spec)
     out.mkdir(parents=True, exist_ok=True)
-    for case in every[:1]:
-        case_config(config_dir, case, spec.set)       # a bad --set or key before any run
+    for case in every[:1]:                  # a bad --set or key before any case runs
+        build_config(documents[case.scenario], case.overrides(spec.set))
     kept = out / SPEC_COPY
     if kept.exists() and kept.read_text() != spec.model_dump_json(indent=2) + '\n':
         raise ConfigError(str(out), SPEC_COPY, f'holds the results of another spec than '
@@ -179,7 +203,7 @@ def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
     table = ResultTable(out, spec)
     kept.write_text(spec.model_dump_json(indent=2) + '\n')
     finished = _Finished([case for case in every if case.case_id not in table.done],
-                         config_dir, spec.set, workers, scheduler)
+                         documents, spec.set, workers, scheduler)
     failed = sum(status != 'ok' for status in table.done.values())
     started = wall.perf_counter()
     try:
@@ -192,7 +216,8 @@ def run_sweep(spec_path: Path, out: Path, workers: int | None = None,
             table.add(row)
     finally:
         table.close()
-    elapsed = wall.perf_counter() - started
+    ended = wall.perf_counter()
     return {'cases': len(every), 'skipped': len(every) - len(finished), 'failed': failed,
-            'cases_per_s': len(finished) / elapsed if finished.todo else 0.0,
+            'cases_per_s': len(finished) / (ended - finished.ready) if finished.todo else 0.0,
+            'start_s': finished.ready - started if finished.todo else 0.0,
             'executor': finished.described(), 'results': str(table.path)}
