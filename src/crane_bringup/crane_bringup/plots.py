@@ -114,30 +114,39 @@ def plot_trade_off(path: Path, title: str, runs: dict[float, np.ndarray],
                    paper: dict[float, tuple[float | None, float | None]]) -> None:
     """Write the energy / swing plane: each alpha's runs (rows of E [J], max |theta| [rad]).
 
-    The front is each alpha's mean over its runs (the crane values and disturbances swept),
-    joined in the order of alpha; ``paper`` gives the paper's (E, max swing) per alpha, a
-    None where it reports only the other, which is then a line.
+    Each alpha's mean over its runs (the crane values and disturbances swept) with a bar of
+    one standard deviation either way, the means joined in the order of alpha, every run
+    faint behind; ``paper`` gives the paper's (E, max swing) of the nominal move per alpha,
+    a None where it reports only the other, which is then a line.
     """
     figure, axis = plt.subplots(figsize=(7.0, 4.6))
     try:
-        for alpha, points in sorted(runs.items()):
-            axis.scatter(points[:, 0], points[:, 1], s=10, alpha=0.6, label=f'alpha = {alpha:g}')
-        means = np.array([runs[alpha].mean(axis=0) for alpha in sorted(runs)]).reshape(-1, 2)
-        axis.plot(means[:, 0], means[:, 1], color='k', marker='o', linewidth=1.0,
-                  label='mean of each alpha')
+        alphas = sorted(runs)
+        for alpha in alphas:
+            points = runs[alpha]
+            shown = axis.scatter(points[:, 0], points[:, 1], s=6, alpha=0.25)
+            mean, spread = points.mean(axis=0), points.std(axis=0)
+            axis.errorbar(mean[0], mean[1], xerr=spread[0], yerr=spread[1], marker='o',
+                          color=shown.get_facecolor()[0][:3], capsize=3,
+                          label=f'alpha = {alpha:g}: mean and std')
+        means = np.array([runs[alpha].mean(axis=0) for alpha in alphas]).reshape(-1, 2)
+        axis.plot(means[:, 0], means[:, 1], color='k', linewidth=0.8)
         for alpha, (energy, swing) in sorted(paper.items()):
-            text = f'paper, alpha = {alpha:g}'
+            text = f'paper, nominal, alpha = {alpha:g}'
             if energy is not None and swing is not None:
-                axis.plot(energy, swing, marker='*', markersize=12, linestyle='', label=text)
+                axis.plot(energy, swing, marker='*', markersize=12, color='k', linestyle='',
+                          label=text)
             elif energy is not None:
-                axis.axvline(energy, linestyle='--', linewidth=0.9, label=f'{text} (E only)')
+                axis.axvline(energy, color='k', linestyle='--', linewidth=0.8,
+                             label=f'{text} (E only)')
             elif swing is not None:
-                axis.axhline(swing, linestyle='--', linewidth=0.9, label=f'{text} (swing only)')
+                axis.axhline(swing, color='k', linestyle=':', linewidth=0.8,
+                             label=f'{text} (swing only)')
         axis.set_xlabel('energy $E$ [J]')
         axis.set_ylabel(r'largest swing $\max |\theta|$ [rad]')
         axis.set_title(title)
         axis.grid(True, linewidth=0.3)
-        axis.legend(loc='best', fontsize=8)
+        axis.legend(loc='best', fontsize=7)
         figure.tight_layout()
         figure.savefig(path, dpi=110)
     finally:

@@ -65,7 +65,8 @@ def sweep_report(out: Path) -> str:
         if row['controller'] == 'mpc':
             mpc.setdefault(float(row['alpha']), []).append(
                 (float(row['energy_J']), float(row['max_swing_rad'])))
-    plot_trade_off(out / 'trade_off.png', 'Energy against swing: the MPC over alpha',
+    runs = sum(len(points) for points in mpc.values())
+    plot_trade_off(out / 'trade_off.png', f'Energy against swing: the MPC over alpha, {runs} runs',
                    {alpha: np.array(points) for alpha, points in mpc.items()}, paper_points())
     misses = {}
     for row in done:
