@@ -131,6 +131,15 @@ def test_the_report_lists_the_worst_and_failed_cases_with_their_commands(tmp_pat
                f'sensing.ideal=true --set metrics.hold_window=0.5')
     assert command in document.split('## The')[1].splitlines()[2]
     assert document.count('--set task.p_d=50.0') == 2      # the failed cases
+    summary = {cells[0]: cells for cells in (
+        [cell.strip() for cell in line.strip('|').split('|')]
+        for line in document.splitlines() if line.startswith('| mpc') or line.startswith('| zv'))}
+    ok = [row for row in rows.values() if row['status'] == 'ok']
+    for controller in ('mpc', 'zv'):
+        mine = [row for row in ok if row['controller'] == controller]
+        assert summary[controller][2] == str(len(mine))                      # runs
+        largest = max(float(row['terminal_miss_m']) for row in mine)
+        assert summary[controller][5] == f'{largest:.2g}'
 
 
 def test_the_commands_run_a_sweep_and_report_it(tmp_path, capsys):

@@ -17,6 +17,7 @@ from crane_bringup.plots import plot_distributions, plot_trade_off
 from crane_bringup.reproduce_paper import PAPER
 from crane_bringup.sweep.runner import RESULTS, SPEC_COPY
 from crane_bringup.sweep.spec import SweepSpec
+from crane_bringup.tables import markdown
 from crane_core.config import ConfigError
 
 WORST = 10
@@ -55,6 +56,25 @@ def paper_points() -> dict[float, tuple[float | None, float | None]]:
             if controller == 'mpc' and scenario == 'nominal'}
 
 
+def summary(rows: list[dict]) -> str:
+    """Return a Markdown table per controller and alpha: runs, constraints met, the figures."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row['controller'], row['alpha']), []).append(row)
+    lines = []
+    for (controller, alpha), group in groups.items():
+        def values(key: str) -> np.ndarray:
+            return np.array([float(row[key]) for row in group])
+        misses = values('terminal_miss_m')
+        lines.append((controller, alpha or '-', len(group),
+                      sum(row['terminal_met'] == 'True' for row in group),
+                      float(np.median(misses)), float(misses.max()),
+                      float(values('energy_J').mean()), float(values('max_swing_rad').mean())))
+    return markdown(('controller', 'alpha', 'runs', 'terminal met', 'median miss [m]',
+                     'largest miss [m]', 'mean E [J]', 'mean max swing [rad]'), lines,
+                    ('', '', '', '', '.2g', '.2g', '.4f', '.4f'))
+
+
 def sweep_report(out: Path) -> str:
     """Write the figures and sweep-report.md into ``out``; return the Markdown."""
     spec, rows = read_results(out)
@@ -76,7 +96,7 @@ def sweep_report(out: Path) -> str:
                        r'$|p(T) - p_d|$ [m]', {name: np.array(v) for name, v in misses.items()})
     worst = sorted(done, key=lambda row: -float(row['terminal_miss_m']))[:WORST]
     lines = [f'# Sweep of {len(rows)} cases', '',
-             f'{len(done)} ran, {len(failed)} failed.', '',
+             f'{len(done)} ran, {len(failed)} failed.', '', summary(done), '',
              '![energy against swing](trade_off.png)', '',
              '![terminal miss by controller](terminal_miss.png)', '',
              f'## The {len(worst)} largest terminal misses', '']
