@@ -21,11 +21,11 @@ from crane_bag.qos import profile
 from crane_bag.reader import Bag
 from crane_bag.writer import BagWriter
 from crane_bringup import cli
-from crane_bringup.monitor import SpunNode
 from crane_bringup.processes import ros_environment
 from crane_bringup.replay import Player, PlayOptions
 from crane_bringup.report import report
 from crane_bringup.rerun import rerun, TOLERANCE
+from crane_bringup.spun_node import SpunNode
 from crane_core.metrics import METRIC_KEYS
 from crane_ros.messages import RELIABLE_QOS, SampleClock
 

@@ -24,8 +24,8 @@ from sensor_msgs.msg import JointState
 from crane_bringup.clients import side_node
 from crane_bringup.errors import GraphError
 from crane_bringup.fault_bench import Bench
-from crane_bringup.monitor import SpunNode
 from crane_bringup.progress import bar, say
+from crane_bringup.spun_node import SpunNode
 from crane_bringup.tables import markdown
 from crane_core.command_limits import acceleration_in_limits, force_in_limits
 from crane_core.config import CraneConfig

@@ -14,8 +14,8 @@ from sensor_msgs.msg import JointState
 
 from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
-from crane_bringup.monitor import SpunNode
 from crane_bringup.move_command import ANSWER_QOS
+from crane_bringup.spun_node import SpunNode
 from crane_ros.messages import ground_truth, RELIABLE_QOS, SampleClock
 
 NS = 1_000_000_000

@@ -8,21 +8,16 @@ on, the plant's metrics of the current move, and each node's latest distinct ERR
 from collections import Counter
 from functools import reduce
 import math
-import sys
-import threading
-import time as wall
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters
-import rclpy
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
+from crane_bringup.spun_node import SpunNode
 from crane_core.config import CraneConfig
-from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, of_crane, RELIABLE_QOS,
+from crane_ros.messages import (ground_truth, LATCHED_QOS, metrics_of, RELIABLE_QOS,
                                 SampleClock, STATE_QOS)
 from crane_ros.parameters import NODE_PARAMETERS
 
@@ -36,98 +31,8 @@ HARDWARE_EXPECTED = {
     'state': (1, 1), 'measurements': (1, 1), 'estimate': (1, 2), 'cmd/accel': (1, 1),
     'goal/status': (1, 1),
 }
-CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 IDLE_SAMPLES = 10_000   # ground-truth samples kept before the first move (5 s)
 ERRORS_KEPT = 100       # per node, its latest distinct ERRORs on /diagnostics
-
-
-def events_executor(context: rclpy.Context):
-    """Return rclpy's C++ events executor for ``context``.
-
-    It costs less CPU per message than the Python executors, and the monitor takes every
-    ground-truth sample (at 2 kHz, with a SingleThreadedExecutor, it fell so far behind the
-    plant that the plant's writes failed). It enables faulthandler on ``sys.stderr``, which
-    must then be a real file: under pytest's capture or in a notebook it is not, so it gets
-    the process's own stderr meanwhile.
-    """
-    stderr, sys.stderr = sys.stderr, sys.__stderr__
-    try:
-        return EventsExecutor(context=context)
-    finally:
-        sys.stderr = stderr
-
-
-class SpunNode:
-    """A node of this process in a context of its own, spun by a thread; waits on its news.
-
-    A subclass creates its entities, then calls ``_start``. Callbacks call ``_notify`` when
-    something changed; ``wait_until`` waits for a condition on what they stored, checking
-    the node processes meanwhile.
-    """
-
-    def __init__(self, name: str, namespace: str = ''):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(name, namespace=namespace, context=self.context)
-        self.executor = events_executor(self.context)
-        self.executor.add_node(self.node)
-        self.changed = threading.Condition()
-        self.closing = False
-        self.destroyed_first: list = []     # entities that hold the node (action clients)
-        self.spinner = threading.Thread(target=self._spin, daemon=True)
-
-    def _start(self) -> None:
-        self.spinner.start()
-
-    def _spin(self) -> None:
-        while not self.closing:
-            self.executor.spin_once(timeout_sec=CHECK_S)      # sees ``closing`` this often
-
-    def crane_statuses(self, message: DiagnosticArray) -> list:
-        """Return the statuses of a /diagnostics message that are this node's crane's."""
-        return [status for status in message.status
-                if of_crane(status, self.node.get_namespace())]
-
-    def _notify(self) -> None:
-        with self.changed:
-            self.changed.notify_all()
-
-    def wait_until(self, done, timeout: float, check) -> bool:
-        """Wait until ``done()``, checking the processes with ``check`` meanwhile."""
-        deadline = wall.monotonic() + timeout
-        with self.changed:
-            while not done():
-                left = deadline - wall.monotonic()
-                if left <= 0.0:
-                    return False
-                check()
-                self.changed.wait(min(CHECK_S, left))
-        return True
-
-    def wait_for(self, done, timeout: float) -> bool:
-        """Wait until ``done()`` (True) or ``timeout`` seconds of wall time (False)."""
-        return self.wait_until(done, timeout, lambda: None)
-
-    def call(self, client, request, timeout: float):
-        """Call the service of ``client`` (one of this node's); its response, None at timeout.
-
-        The spin thread takes the response; the calling thread waits for it.
-        """
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: self._notify())
-        if not self.wait_for(future.done, timeout):
-            client.remove_pending_request(future)
-            return None
-        return future.result()
-
-    def close(self) -> None:
-        self.closing = True                  # the spin ends before the context does
-        self.spinner.join()
-        self.executor.shutdown()
-        for entity in self.destroyed_first:     # else the node lives on, seen by the graph
-            entity.destroy()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 class Monitor(SpunNode):

@@ -15,7 +15,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
-from crane_bringup.monitor import SpunNode
+from crane_bringup.spun_node import SpunNode
 
 SERVER_WAIT_S = 5.0         # for the controller's action server to be found
 SILENCE_S = 5.0             # a move whose controller sends nothing for this long has failed

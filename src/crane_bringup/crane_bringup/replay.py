@@ -15,8 +15,8 @@ from rosgraph_msgs.msg import Clock
 from crane_bag.qos import playback_profile
 from crane_bag.reader import Bag
 from crane_bringup.errors import GraphError
-from crane_bringup.monitor import SpunNode
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
+from crane_bringup.spun_node import SpunNode
 from crane_ros.messages import LATCHED_QOS
 from crane_ros.topics import CLOCK_TOPIC, message_class, profile_from_dict
 

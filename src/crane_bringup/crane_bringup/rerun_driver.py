@@ -11,9 +11,9 @@ from sensor_msgs.msg import JointState
 from crane_bag.reader import BagMessage
 from crane_bringup.errors import GraphError
 from crane_bringup.goal_client import GoalClient
-from crane_bringup.monitor import CHECK_S, SpunNode
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
 from crane_bringup.rerun_recording import COMMAND_TOPICS, PACING, Recorded
+from crane_bringup.spun_node import CHECK_S, SpunNode
 from crane_core.config import CraneConfig
 from crane_ros.messages import (AcceptedMove, EVERY_MEASUREMENT_QOS, LATCHED_QOS, RELIABLE_QOS,
                                 SampleClock)

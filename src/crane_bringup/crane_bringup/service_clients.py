@@ -15,9 +15,9 @@ from sensor_msgs.msg import JointState
 
 from crane_bringup.clients import set_parameter
 from crane_bringup.domain import environment_domain
-from crane_bringup.monitor import SpunNode
 from crane_bringup.processes import ros_environment
 from crane_bringup.run_parameters import EXECUTABLES, HARDWARE_NODES, NODES
+from crane_bringup.spun_node import SpunNode
 from crane_core.config import CraneConfig
 from crane_ros.messages import ground_truth, RELIABLE_QOS, SampleClock
 from crane_ros.parameters import NODE_PARAMETERS
