@@ -166,6 +166,12 @@ class Graph:
         self.start_sample = self.send_goal(self.config.task.p_d, self.config.task.T)
         return self.start_sample
 
+    def move_time(self) -> float:
+        """Return the sim time [s] the ground truth reached since the move started (0 before)."""
+        if self.start_sample is None:
+            return 0.0
+        return (self.monitor.latest_sample - self.start_sample) * self.config.timing.t_0
+
     def finish_move(self) -> tuple[dict, Trajectory]:
         """Wait for the started move's end and hold; return its metrics and ground truth."""
         config, monitor = self.config, self.monitor

@@ -16,6 +16,7 @@ from crane_bag.qos import playback_profile
 from crane_bag.reader import Bag
 from crane_bringup.errors import GraphError
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
+from crane_bringup.progress import bar
 from crane_bringup.spun_node import SpunNode
 from crane_ros.messages import LATCHED_QOS
 from crane_ros.topics import CLOCK_TOPIC, message_class, profile_from_dict
@@ -94,7 +95,9 @@ class Player(SpunNode):
         def due(log_time_ns: int) -> float:
             return started + (log_time_ns - first_ns) / 1e9 / self.options.rate
 
-        for message in self.bag.messages(list(self.publishers)):
+        chosen = list(self.publishers)
+        total = sum(topic.message_count for topic in self.bag.topics if topic.name in chosen)
+        for message in bar(self.bag.messages(chosen), 'replay', total, unit='message'):
             if message.log_time_ns < first_ns:
                 continue
             target = due(message.log_time_ns)

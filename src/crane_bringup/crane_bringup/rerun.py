@@ -17,6 +17,7 @@ from crane_bringup.domain import claim_domain
 from crane_bringup.errors import GraphError
 from crane_bringup.orchestrate import GRAPH_TIMEOUT_S
 from crane_bringup.processes import Processes, ros_environment
+from crane_bringup.progress import bar
 from crane_bringup.rerun_driver import FORWARDED_ESTIMATES, RECORDED_COMMANDS, RerunDriver
 from crane_bringup.rerun_recording import (COMMAND_TOPICS, first_lost_sample, PACING,
                                            read_recording, realtime_feed, realtime_start,
@@ -162,7 +163,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
     try:
         driver.wait_connected(check)
         if mode == 'lockstep':
-            last_fed = driver.feed_lockstep(feed, recorded.moves, check)
+            last_fed = driver.feed_lockstep(bar(feed, 'rerun', unit='measurement'),
+                                            recorded.moves, check)
             # a command whose estimate needs measurements after the bag's last one (the
             # sensor stopped first) cannot be re-run: left out, and said so
             reproducible = {s for s in moving if s - driver.delay_samples <= last_fed}
@@ -170,7 +172,8 @@ def rerun(bag: Bag, controller: str | None, overrides: list[str], out: Path,
             # realtime: one whose estimate the fresh estimator cannot give
             sources = driver.command_sources(recorded, moving, {
                 s + driver.delay_samples for s in [start, *(s for _, s in feed)]})
-            driver.feed_realtime(feed, recorded, start, sources, check)
+            driver.feed_realtime(bar(feed, 'rerun', unit='measurement'), recorded, start,
+                                 sources, check)
             reproducible = set(sources)
         reproducible = {s for s in reproducible
                         if all(s in recorded.commands[topic] for topic in PACING)}

@@ -9,9 +9,15 @@ import subprocess
 import sys
 import termios
 
-SCRIPT = ('from crane_bringup.progress import bar, say\n'
+SCRIPT = ('from crane_bringup.progress import bar, following, say\n'
+          'import time\n'
           'for n in bar(range(3), "cases", unit="case"):\n'
-          '    say(f"line {n}")\n')
+          '    say(f"line {n}")\n'
+          'reached = [0.0]\n'
+          'with following("move", 2.0, "s", lambda: reached[0]):\n'
+          '    for step in range(1, 5):\n'
+          '        reached[0] = 0.5 * step\n'
+          '        time.sleep(0.25)\n')
 
 
 def run_with_stderr(stderr) -> subprocess.CompletedProcess:
@@ -45,6 +51,8 @@ def test_the_bar_is_shown_on_a_terminal_with_the_count_and_the_lines_above_it():
     assert finished.returncode == 0
     # the description, the count of the total, elapsed<left and the rate
     assert 'cases:' in shown and '/3 [00:00<' in shown and 'case/s' in shown
+    # a followed quantity, polled: its value of the total in its unit
+    assert 'move:' in shown and '/2.0 s [' in shown
     assert finished.stdout.decode().splitlines() == ['line 0', 'line 1', 'line 2']
 
 

@@ -11,6 +11,7 @@ from crane_bringup.cli.options import (add_bag_options, add_run_options, bag_of,
 from crane_bringup.cli.output import error, format_metrics, report_bag, write_move
 from crane_bringup.destinations import Destination
 from crane_bringup.errors import GraphError
+from crane_bringup.progress import following
 from crane_bringup.run_parameters import RunOptions
 from crane_core.config import ConfigError
 from crane_core.registry import CONTROLLER_NAMES, start_controller
@@ -43,7 +44,9 @@ def run_move(graph: orchestrate.Graph, label: str) -> int:
     try:
         with graph:
             graph.wait_connected()
-            metrics, trajectory = graph.run_move()
+            with following('move', graph.config.task.T + graph.config.metrics.hold_window,
+                           's of sim time', lambda: graph.move_time()):
+                metrics, trajectory = graph.run_move()
     except (GraphError, KeyboardInterrupt) as failure:
         interrupted = isinstance(failure, KeyboardInterrupt)
         reason = 'interrupted (Ctrl-C or SIGTERM)' if interrupted else str(failure)
