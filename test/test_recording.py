@@ -86,9 +86,10 @@ def test_a_crane_in_a_namespace_runs_records_reports_and_reruns(graph, short_mov
     assert metrics['terminal_met'] and running.unclean_exits() == {}
     assert running.recording_problem() is None
     topics = recorded_topics(bag)
-    assert {'/crane1/state', '/crane1/cmd/accel', '/crane1/goal/status', '/clock',
+    # its sim time too: the crane's own clock (cranes in one domain keep their own)
+    assert {'/crane1/state', '/crane1/cmd/accel', '/crane1/goal/status', '/crane1/clock',
             '/diagnostics'} <= topics
-    assert not {'/state', '/cmd/accel', '/goal/status'} & topics
+    assert not {'/state', '/cmd/accel', '/goal/status', '/clock'} & topics
     table = report([bag], tmp_path / 'report')
     assert f'| {tmp_path.name} | mpc | lockstep | {metrics["final_position_m"]:.4g} |' in table
     # the re-run's fresh nodes take the bag's crane topics, whatever their namespace
