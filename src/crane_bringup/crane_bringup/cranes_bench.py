@@ -95,12 +95,6 @@ def move(namespace: str, config: CraneConfig, results: dict) -> None:
         client.close()
 
 
-def publishers(client: StatusClient, topic: str) -> list[str]:
-    """Name the nodes that publish ``topic`` (relative: in the client's namespace)."""
-    return sorted(info.node_name for info in client.node.get_publishers_info_by_topic(
-        client.node.resolve_topic_name(topic)))
-
-
 def stop_services(services: list[subprocess.Popen]) -> None:
     for service in services:
         if service.poll() is None:
@@ -134,8 +128,9 @@ def measure(count: int, config: CraneConfig, out: Path) -> dict:
             thread.join()
         moved_s = wall.perf_counter() - started
         misses = [client.deadline_misses for client in clients]
-        clocks = [publishers(client, 'clock') for client in clients]
-        root_clock = publishers(clients[0], CLOCK_TOPIC)
+        # who publishes each crane's clock (relative: in its namespace), and /clock
+        clocks = [sorted(client.endpoints('clock')[0]) for client in clients]
+        root_clock = sorted(clients[0].endpoints(CLOCK_TOPIC)[0])
     finally:
         for client in clients:
             client.close()

@@ -87,11 +87,6 @@ class RerunResult:
         pair = self.largest('cmd/accel')
         return math.inf if pair is None else pair.difference
 
-    @property
-    def max_force_difference(self) -> float:    # [N]
-        pair = self.largest('cmd/force')
-        return math.inf if pair is None else pair.difference
-
     def outside(self, tolerance: float) -> list[CommandPair]:
         """Return the pairs beyond ``tolerance`` [m/s^2], scaled to each topic's unit."""
         return [pair for pair in self.pairs
