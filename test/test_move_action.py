@@ -163,3 +163,56 @@ def test_crane_move_without_a_controller_is_a_clear_error(domain_id, monkeypatch
     err = io.StringIO()
     assert move(0.2, 3.0, out=io.StringIO(), err=err) == 1
     assert 'no move_trolley action server' in err.getvalue()
+
+
+def test_a_running_goal_leaves_the_servers_executor_waiting_and_its_result_comes_at_the_end(
+        domain_id):
+    """No task polls while a goal runs: rclpy resumes an awaiting task by polling it, and
+    with one pending the events executor's spin_once returned at once, a core spun at 100 %
+    (EndedGoalServer makes the result's task only at ``finish``)."""
+    import time as wall
+
+    from crane_interfaces.action import MoveTrolley
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+
+    from crane_ros.move_goal import EndedGoalServer
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        server_node, client_node = (Node(name, context=context) for name in ('srv', 'cli'))
+        handles = []
+        server = EndedGoalServer(server_node, MoveTrolley, 'move_trolley',
+                                 handle_accepted_callback=lambda h: (h.execute(),
+                                                                     handles.append(h)))
+        client = ActionClient(client_node, MoveTrolley, 'move_trolley')
+        executor = EventsExecutor(context=context)
+        executor.add_node(server_node)
+        executor.add_node(client_node)
+
+        def spin_until(done):
+            deadline = wall.monotonic() + WAIT_S
+            while not done() and wall.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            assert done()
+        spin_until(lambda: client.server_is_ready())
+        sent = client.send_goal_async(MoveTrolley.Goal(target_position=0.2, duration=3.0))
+        spin_until(lambda: sent.done() and handles)
+        result = sent.result().get_result_async()
+        spins, started = 0, wall.monotonic()
+        while wall.monotonic() - started < 0.5:
+            executor.spin_once(timeout_sec=0.05)
+            spins += 1
+        assert spins < 100, f'{spins} spins in 0.5 s while the goal ran: a task is polled'
+        assert handles[0].status == GoalStatus.STATUS_EXECUTING and not result.done()
+        handles[0].succeed()
+        server.finish(handles[0], MoveTrolley.Result(success=True, reason='arrived'))
+        spin_until(result.done)
+        assert result.result().status == GoalStatus.STATUS_SUCCEEDED
+        assert result.result().result.reason == 'arrived'
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown(context=context)

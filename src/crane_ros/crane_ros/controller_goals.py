@@ -21,7 +21,7 @@ from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.move import Move
 from crane_core.registry import start_controller
 from crane_ros.messages import accepted_status, AcceptedMove, rejected_status
-from crane_ros.move_goal import goal_id, GoalRun
+from crane_ros.move_goal import GoalRun
 from crane_ros.runtime import MeasuredParameters
 
 CANCELLED = 'cancelled by the client'     # a stop a client asked for: no fault
@@ -93,16 +93,11 @@ class GoalHandling:
         """Start the accepted goal's move now, or (lockstep) at the next instant it can."""
         (config, controller, requested), self.starting = self.starting, None
         self.goal = GoalRun(handle, requested)
-        self.results[self.goal.id] = self.goal
         handle.execute()
         if controller is None:
             self.waiting = config
         else:
             self._start(config, controller, *self.estimate)
-
-    async def _execute(self, handle):
-        """Return the goal's result once the node has ended it (``_end_goal``)."""
-        return await self.results.pop(goal_id(handle)).result
 
     def _on_cancel(self, handle) -> CancelResponse:
         """Stop the goal's move (braking within a_max); its result comes once at rest."""
@@ -221,5 +216,5 @@ class GoalHandling:
         goal, self.goal = self.goal, None
         if metrics is None:
             metrics = goal.metrics.metrics(end_sample) if goal.metrics is not None else {}
-        goal.end(outcome, reason, metrics)
+        self.action_server.finish(goal.handle, goal.end(outcome, reason, metrics))
         self.get_logger().info(f'goal {outcome}: {reason}')

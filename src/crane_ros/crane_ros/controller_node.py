@@ -36,7 +36,6 @@ from crane_interfaces.action import MoveTrolley
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, TwistStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionServer
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -50,7 +49,7 @@ from crane_ros.controller_reports import ControllerReports
 from crane_ros.controller_supervision import ControllerSupervision
 from crane_ros.messages import (full_state, LATCHED_QOS, NEWEST_QOS, RELIABLE_QOS,
                                 SampleClock)
-from crane_ros.move_goal import GoalRun
+from crane_ros.move_goal import EndedGoalServer, GoalRun
 from crane_ros.runtime import (ConfigParameters, CraneNode, declare, main_for,
                                MeasuredParameters, steady_clock)
 
@@ -103,10 +102,9 @@ class ControllerNode(GoalHandling, ControllerReports, ControllerSupervision, Cra
         # move) the next delivery is then the newest, not the oldest of a queue
         self.create_subscription(JointState, 'estimate', self._on_estimate,
                                  NEWEST_QOS if self.mode == 'realtime' else RELIABLE_QOS)
-        self.results: dict[str, GoalRun] = {}   # goals whose execute callback has yet to run
-        self.action_server = ActionServer(
-            self, MoveTrolley, 'move_trolley', execute_callback=self._execute,
-            goal_callback=self._on_goal_request, handle_accepted_callback=self._on_accepted,
+        self.action_server = EndedGoalServer(
+            self, MoveTrolley, 'move_trolley', goal_callback=self._on_goal_request,
+            handle_accepted_callback=self._on_accepted,
             cancel_callback=self._on_cancel)
         if self.mode == 'realtime':
             # on the steady clock: a dead plant freezes sim time

@@ -10,7 +10,7 @@ import math
 
 from crane_interfaces.action import MoveTrolley
 from diagnostic_msgs.msg import KeyValue
-from rclpy.task import Future
+from rclpy.action import ActionServer
 
 from crane_core.metrics import EstimatedMoveMetrics
 from crane_core.move import Move
@@ -21,14 +21,41 @@ def goal_id(handle) -> str:
     return bytes(handle.goal_id.uuid).hex()
 
 
+class EndedGoalServer(ActionServer):
+    """An action server whose goals' execute callback runs once each goal has ended.
+
+    A goal is EXECUTING from its acceptance (``handle.execute()``), as with any server; only
+    rclpy's task that sends the result is made at the goal's end (``finish``), when the result
+    is known. A task awaiting a Future is resumed by polling in rclpy 7.1 (Jazzy): with one
+    pending, the events executor's spin_once returns at once, and the node spun a core at
+    100 % for as long as a goal ran (rclpy issue 1405; 270 000 spins a second measured here),
+    which on a 2-core machine was half the CPU the graph had.
+    """
+
+    def __init__(self, node, action_type, action_name: str, **callbacks):
+        super().__init__(node, action_type, action_name, execute_callback=self._result_of,
+                         **callbacks)
+        self._results: dict[str, object] = {}     # goal -> its result, until it is sent
+
+    def notify_execute(self, goal_handle, execute_callback) -> None:
+        """Make no task at ``goal_handle.execute()``: ``finish`` makes it."""
+
+    def finish(self, goal_handle, result) -> None:
+        """Send the ended goal's ``result`` (its terminal state is set already)."""
+        self._results[goal_id(goal_handle)] = result
+        super().notify_execute(goal_handle, None)
+
+    def _result_of(self, goal_handle):
+        return self._results.pop(goal_id(goal_handle))
+
+
 class GoalRun:
-    """One accepted goal: its handle, the future its execute callback awaits, its metrics."""
+    """One accepted goal: its handle, the move's metrics as estimated, its feedback."""
 
     def __init__(self, handle, requested_start: int | None = None):
         self.handle = handle
         self.requested_start = requested_start  # the sample the goal asks to start at
         self.id = goal_id(handle)
-        self.result = Future()              # MoveTrolley.Result, set once by ``end``
         self.metrics: EstimatedMoveMetrics | None = None     # from the move's start
         self.start_sample = -1
         self.finish_sample = math.inf       # the end of the hold after T
@@ -59,11 +86,11 @@ class GoalRun:
             time=time, position=float(state[0]), velocity=float(state[1]),
             swing=float(state[2]), controller=controller, softened=softened))
 
-    def end(self, outcome: str, reason: str, metrics: dict) -> None:
-        """Finish the goal (``succeeded``, ``aborted`` or ``canceled``) with its result."""
+    def end(self, outcome: str, reason: str, metrics: dict) -> MoveTrolley.Result:
+        """Set the goal's terminal state (``succeeded``, ``aborted``, ``canceled``); its result."""
         {'succeeded': self.handle.succeed, 'aborted': self.handle.abort,
          'canceled': self.handle.canceled}[outcome]()
-        self.result.set_result(MoveTrolley.Result(
+        return MoveTrolley.Result(
             success=outcome == 'succeeded', reason=reason, start_sample=self.start_sample,
             metrics=[KeyValue(key=key, value=json.dumps(value))
-                     for key, value in metrics.items()]))
+                     for key, value in metrics.items()])
