@@ -8,6 +8,7 @@ on, the plant's metrics of the current move, and each node's latest distinct ERR
 from collections import Counter
 from functools import reduce
 import math
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters
@@ -39,8 +40,8 @@ class Monitor(SpunNode):
     """Watches the graph from this process: readiness, the goal, the ground truth."""
 
     def __init__(self, config: CraneConfig, recording: bool = False, namespace: str = '',
-                 expected: dict = EXPECTED):
-        super().__init__('crane_run', namespace)     # the crane's topics are relative
+                 expected: dict = EXPECTED, profile_dir: Path | None = None):
+        super().__init__('crane_run', namespace, profile_dir)   # the crane's topics: relative
         self.recording = recording      # wait for the recorder to take every topic
         self.expected = expected        # topic -> (publishers, subscribers) to wait for
         self.clock = SampleClock(config.timing.t_0)

@@ -90,7 +90,8 @@ class Graph:
         self.rest: str | None = None              # how the crane was left at the stop
         self.monitor = Monitor(config, recording=options.bag is not None,
                                namespace=options.namespace,
-                               expected=HARDWARE_EXPECTED if options.hardware else EXPECTED)
+                               expected=HARDWARE_EXPECTED if options.hardware else EXPECTED,
+                               profile_dir=options.profile)
 
     def __enter__(self) -> 'Graph':
         return self

@@ -18,6 +18,7 @@ from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 from crane_bringup.errors import GraphError
 from crane_bringup.run_parameters import CONTROLLER, DRIVE_EMULATOR, EXECUTABLES, RECORDER, \
     RunOptions
+from crane_ros.profiled_node import PROFILE_ENV
 from crane_ros.topics import CLOCK_TOPIC
 
 STOP_WAIT_S = 5.0
@@ -58,6 +59,8 @@ class Processes:
                  names: tuple[str, ...] | None = None,
                  remaps: dict[str, dict[str, str]] | None = None):
         """Start the nodes ``names`` (default: the options'), each remapped by ``remaps[name]``."""
+        if options.profile is not None:
+            environment = {**environment, PROFILE_ENV: str(options.profile.resolve())}
         self.options, self.params, self.environment = options, params, environment
         self.remaps = remaps or {}
         self.logs = options.out / 'logs'

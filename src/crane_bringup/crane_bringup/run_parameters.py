@@ -40,6 +40,7 @@ class RunOptions:
     bag: Path | None = None         # record the run into this bag directory
     namespace: str = ''             # the crane's namespace, as /crane1 ('': the root)
     hardware: bool = False          # against a drive's topics: no plant, no sensor node
+    profile: Path | None = None     # each node writes its CPU profile here (ProfiledNode)
 
     @property
     def nodes(self) -> tuple[str, ...]:

@@ -4,6 +4,7 @@ The base of every rclpy client of the command line: the run's monitor, the servi
 the move, status and switch clients, the re-run's driver, the player, the link check.
 """
 
+from pathlib import Path
 import sys
 import threading
 import time as wall
@@ -11,9 +12,9 @@ import time as wall
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 
 from crane_ros.messages import of_crane
+from crane_ros.profiled_node import ProfiledNode
 
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 
@@ -42,10 +43,11 @@ class SpunNode:
     the node processes meanwhile.
     """
 
-    def __init__(self, name: str, namespace: str = ''):
+    def __init__(self, name: str, namespace: str = '', profile_dir: Path | None = None):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = Node(name, namespace=namespace, context=self.context)
+        self.node = ProfiledNode(name, namespace=namespace, context=self.context,
+                                 profile_dir=profile_dir)
         self.executor = events_executor(self.context)
         self.executor.add_node(self.node)
         self.changed = threading.Condition()

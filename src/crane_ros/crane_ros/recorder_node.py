@@ -25,13 +25,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
 from crane_bag.metadata import BagError
 from crane_bag.writer import BagWriter
 from crane_core.config import ConfigError
 from crane_ros.messages import metrics_of, node_status, RELIABLE_QOS
+from crane_ros.profiled_node import ProfiledNode
 from crane_ros.runtime import (bad_input_exits, declare, SPIN_TIMEOUT_S, steady_clock,
                                stop_on_signals)
 from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
@@ -45,7 +45,7 @@ DRAIN_QUIET_S = 0.2        # at a stop: this long without a message, and the que
 DRAIN_MAX_S = 2.0          # ... or this long at most, if the publishers carry on
 
 
-class RecorderNode(Node):
+class RecorderNode(ProfiledNode):
     NAME = 'crane_recorder'
 
     def __init__(self):

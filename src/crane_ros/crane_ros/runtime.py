@@ -27,6 +27,7 @@ from crane_core.plant import ParameterSchedule
 from crane_ros.messages import node_status, SampleClock
 from crane_ros.parameters import (check_parameters_file, config_backed, NODE_PARAMETERS,
                                   SHARED)
+from crane_ros.profiled_node import ProfiledNode
 
 SPIN_TIMEOUT_S = 0.1       # how soon a stop signal is seen
 MAX_AHEAD_S = 1.0          # a message stamped further ahead of the node's clock is dropped
@@ -35,7 +36,7 @@ _STOP = threading.Event()  # set by SIGINT and SIGTERM once stop_on_signals has 
 RCLError = rclpy_implementation.RCLError
 
 
-class CraneNode(Node):
+class CraneNode(ProfiledNode):
     """A node of the crane's graph: what it must do at a stop signal, before it goes."""
 
     def before_exit(self, executor) -> None:

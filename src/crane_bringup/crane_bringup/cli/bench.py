@@ -7,7 +7,8 @@ the report and writes the figures with ``--json``.
 import argparse
 from pathlib import Path
 
-from crane_bringup import cranes_bench, hardware_bench, realtime_bench, recording_bench
+from crane_bringup import (cranes_bench, hardware_bench, profile_bench, realtime_bench,
+                           recording_bench)
 from crane_bringup.cli.options import (add_set_option, config_dir, json_and_out,
                                        json_destination, load)
 from crane_bringup.cli.output import error, write_json
@@ -30,8 +31,9 @@ def demo_move(args: argparse.Namespace, mode: str):
     """Return the demo move's configuration and its RunOptions(out, bag) for a graph bench."""
     overrides = ['mpc.alpha=0.01', *args.set]
 
-    def options_for(out: Path, bag: Path | None = None) -> RunOptions:
-        return RunOptions(controller='mpc', mode=mode, out=out, bag=bag)
+    def options_for(out: Path, bag: Path | None = None,
+                    profile: Path | None = None) -> RunOptions:
+        return RunOptions(controller='mpc', mode=mode, out=out, bag=bag, profile=profile)
     return load('nominal', overrides), options_for
 
 
@@ -50,6 +52,17 @@ def recording(args: argparse.Namespace) -> int:
                                  out / 'recorded' / 'bag' if recorded else None),
         config, config_dir() / 'nodes.yaml', args.runs)
     return report_bench(args, recording_bench.format_report(result), result)
+
+
+def profile(args: argparse.Namespace) -> int:
+    config, options = demo_move(args, 'lockstep')
+    out = Path(args.out)
+
+    def options_for(recorded: bool) -> RunOptions:
+        run = out / ('recorded' if recorded else 'unrecorded')
+        return options(run, run / 'bag' if recorded else None, run / 'profile')
+    result = profile_bench.measure(options_for, config, config_dir() / 'nodes.yaml')
+    return report_bench(args, profile_bench.format_report(result), result)
 
 
 def realtime(args: argparse.Namespace) -> int:
@@ -96,15 +109,16 @@ def cranes(args: argparse.Namespace) -> int:
 
 
 def handle(args: argparse.Namespace) -> int:
-    mode = (recording if args.recording else realtime if args.realtime
+    mode = (recording if args.recording else profile if args.profile
+            else realtime if args.realtime
             else hardware if args.hardware else cranes if args.cranes is not None
             else solver_bench)
     return mode(args)
 
 
 def destinations(args: argparse.Namespace):
-    return (json_and_out(args) if args.recording or args.realtime or args.hardware
-            or args.cranes is not None else json_destination(args))
+    return (json_and_out(args) if args.recording or args.profile or args.realtime
+            or args.hardware or args.cranes is not None else json_destination(args))
 
 
 def register(commands) -> None:
@@ -116,6 +130,9 @@ def register(commands) -> None:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument('--recording', action='store_true',
                       help='instead: how much recording every topic slows a lockstep run')
+    mode.add_argument('--profile', action='store_true',
+                      help='instead: the CPU time of a lockstep move per node and callback, '
+                      'and the messages per topic, unrecorded and recorded')
     mode.add_argument('--realtime', action='store_true',
                       help='instead: the demo move in realtime, RUNS times: terminal errors, '
                       'deadline misses and how late the commands reach the drive')
@@ -131,6 +148,6 @@ def register(commands) -> None:
     parser.add_argument('--load', type=int, default=0,
                         help='--realtime: processes that keep cores busy meanwhile')
     parser.add_argument('--out', default='out/bench',
-                        help='--recording, --realtime, --hardware, --cranes: output '
-                        'directory')
+                        help='--recording, --profile, --realtime, --hardware, --cranes: '
+                        'output directory')
     parser.set_defaults(handler=handle, destinations=destinations)
