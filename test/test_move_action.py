@@ -167,9 +167,11 @@ def test_crane_move_without_a_controller_is_a_clear_error(domain_id, monkeypatch
 
 def test_a_running_goal_leaves_the_servers_executor_waiting_and_its_result_comes_at_the_end(
         domain_id):
-    """No task polls while a goal runs: rclpy resumes an awaiting task by polling it, and
-    with one pending the events executor's spin_once returned at once, a core spun at 100 %
-    (EndedGoalServer makes the result's task only at ``finish``)."""
+    """No task polls while a goal runs (EndedGoalServer makes the result's task at ``finish``).
+
+    rclpy resumes an awaiting task by polling it: with one pending, the events executor's
+    spin_once returned at once, and a core spun at 100 %.
+    """
     import time as wall
 
     from crane_interfaces.action import MoveTrolley
