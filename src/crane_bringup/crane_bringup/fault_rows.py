@@ -18,7 +18,8 @@ from crane_bringup.fault_bench import (Bench, check_rest, completes, into_the_mo
 from crane_core.metrics import compute_metrics, METRIC_KEYS
 from crane_core.registry import make_controller
 from crane_core.simulation import simulate
-from crane_ros.messages import SampleClock, stamp_ns, STATE_QOS
+from crane_ros.cdr import stamp_ns
+from crane_ros.messages import SampleClock, STATE_QOS
 
 
 def kill_mid_move(bench: Bench, node: str, mode: str) -> Outcome:

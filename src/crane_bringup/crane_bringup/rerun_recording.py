@@ -18,8 +18,8 @@ from crane_bag.reader import Bag, BagMessage
 from crane_bringup.errors import GraphError
 from crane_core.config import build_config, config_document, CraneConfig, parse_config
 from crane_core.sensing import identify_filter_start, measured_state, Measurement
-from crane_ros.messages import (accepted_move, AcceptedMove, read_joint_state, SampleClock,
-                                stamp_ns)
+from crane_ros.cdr import read_joint_state, stamp_ns
+from crane_ros.messages import accepted_move, AcceptedMove, SampleClock
 from crane_ros.parameters import config_backed
 
 # command topic -> (message type, its value, unit); cmd/velocity for velocity-mode drives

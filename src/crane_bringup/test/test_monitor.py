@@ -7,7 +7,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.serialization import serialize_message
 
 from crane_bringup.clients import set_parameter
 from crane_bringup.domain import claim_domain
@@ -31,8 +30,8 @@ def monitor(monkeypatch):
 
 def receive_samples(monitor: Monitor, samples: range) -> None:
     for sample in samples:
-        monitor._on_state(bytes(serialize_message(joint_state(
-            monitor.clock, sample, (1e-6 * sample, 0.0), (0.0, 0.0), (0.0, 0.0)))))
+        monitor._on_state(joint_state(monitor.clock, sample, (1e-6 * sample, 0.0), (0.0, 0.0),
+                                      (0.0, 0.0)))
 
 
 def test_the_ground_truth_is_kept_from_the_current_move_on(monitor):

@@ -32,6 +32,7 @@ from crane_core.command_limits import acceleration_in_limits
 from crane_core.config import ConfigError
 from crane_core.sensing import (covariance_after, Measurement, StateEstimator,
                                 steady_covariance)
+from crane_ros.cdr import read_joint_state
 from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
                                 measured_positions, MEASUREMENT_QOS, RELIABLE_QOS,
                                 SampleClock)
@@ -58,12 +59,12 @@ class EstimatorNode(CraneNode):
         self.latest_command = -1
         self.last_sample = -1
         self.waiting: deque[Measurement] = deque()
-        self.last_estimate: JointState | None = None
+        self.last_estimate: bytes | None = None      # serialized JointState
         self.health = Health(self, {'dropped_inputs': 0, 'lost_measurements': 0})
         self.publisher = self.create_publisher(JointState, 'estimate', RELIABLE_QOS)
         self.create_subscription(
             JointState, 'measurements', self._on_measurement,
-            EVERY_MEASUREMENT_QOS if self.wait_for_commands else MEASUREMENT_QOS)
+            EVERY_MEASUREMENT_QOS if self.wait_for_commands else MEASUREMENT_QOS, raw=True)
         self.create_subscription(AccelStamped, 'cmd/accel', self._on_command, RELIABLE_QOS)
 
     def _start_filter(self) -> StateEstimator | None:
@@ -101,8 +102,14 @@ class EstimatorNode(CraneNode):
         self.latest_command = max(self.latest_command, sample)
         self._process_waiting()
 
-    def _on_measurement(self, message: JointState) -> None:
-        sample = self.clock.sample(message.header.stamp)
+    def _on_measurement(self, data: bytes) -> None:
+        """Take a measurement, read from its CDR bytes (crane_ros.cdr, less CPU than rclpy)."""
+        try:
+            message = read_joint_state(data)
+        except ValueError:
+            self.health.count('dropped_inputs')
+            return
+        sample = self.clock.sample_at(message.stamp_ns)
         ideal = self.config.sensing.ideal            # ideal sensing: the state itself
         reading = full_state(message) if ideal else measured_positions(message)
         if reading is None or self.stamp_impossible(sample, self.clock):
@@ -145,7 +152,7 @@ class EstimatorNode(CraneNode):
             p, v, theta, omega = self.filter.estimate(arrival)
             self._publish(joint_state(self.clock, arrival, (p, theta), (v, omega)))
 
-    def _publish(self, estimate: JointState) -> None:
+    def _publish(self, estimate: bytes) -> None:
         self.publisher.publish(estimate)
         self.last_estimate = estimate
 

@@ -10,7 +10,6 @@ Times are plant samples: a stamp is sample n at n t_0 of sim time, exactly, in n
 
 import json
 import math
-import struct
 from typing import NamedTuple
 
 from builtin_interfaces.msg import Time
@@ -20,6 +19,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
 from sensor_msgs.msg import JointState
 
 from crane_core.plant import physical
+from crane_ros.cdr import joint_state_data, RawJointState, read_joint_state
 
 JOINTS = ['trolley', 'swing']
 
@@ -64,24 +64,9 @@ class SampleClock:
         return round(nanoseconds / self.t_0_ns)
 
 
-class RawJointState(NamedTuple):
-    """The fields of a serialized sensor_msgs/JointState, read without building the message."""
-
-    stamp_ns: int
-    name: list[str]
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    effort: tuple[float, ...]
-
-
-def joint_state(clock: SampleClock, sample: int, positions, velocities=(), efforts=()):
-    message = JointState()
-    message.header.stamp = clock.stamp(sample)
-    message.name = JOINTS
-    message.position = [float(x) for x in positions]
-    message.velocity = [float(x) for x in velocities]
-    message.effort = [float(x) for x in efforts]
-    return message
+def joint_state(clock: SampleClock, sample: int, positions, velocities=(), efforts=()) -> bytes:
+    """Serialize the crane's JointState at ``sample``: the bytes its nodes publish (cdr)."""
+    return joint_state_data(sample * clock.t_0_ns, JOINTS, positions, velocities, efforts)
 
 
 def full_state(message: JointState | RawJointState) -> tuple[float, float, float, float] | None:
@@ -108,64 +93,6 @@ def measured_positions(message: JointState) -> tuple[float, float] | None:
     if math.isnan(p) and math.isnan(theta):
         return p, theta
     return (p, theta) if physical((p, 0.0, theta, 0.0)) else None
-
-
-_CDR_ENDIAN = {b'\x00\x01': '<', b'\x00\x00': '>'}      # encapsulation: CDR_LE, CDR_BE
-_ARRAYS = 3                                             # position, velocity, effort
-
-
-def cdr_endian(data: bytes) -> str:
-    """Return the struct byte order of a CDR-serialized message; ValueError if not CDR."""
-    endian = _CDR_ENDIAN.get(bytes(data[:2]))
-    if endian is None:
-        raise ValueError('not a CDR-encapsulated message')
-    return endian
-
-
-def stamp_ns(data: bytes) -> int:
-    """Return header.stamp [ns] of a CDR-serialized stamped message; ValueError if short."""
-    try:
-        sec, nanosec = struct.unpack_from(cdr_endian(data) + 'iI', data, 4)
-    except struct.error as error:
-        raise ValueError(f'not a stamped message: {error}') from None
-    return sec * 1_000_000_000 + nanosec
-
-
-def read_joint_state(data: bytes) -> RawJointState:
-    """Read a CDR-serialized JointState; ValueError if it is not one.
-
-    Less CPU than building the message with rclpy's deserialize_message: the recorder and
-    the run's monitor read every ground-truth sample, 200 a second of sim time
-    (``./crane bench --recording`` prints the nodes' CPU time).
-    Fields align to their size, counted from the end of the 4-byte encapsulation header.
-    """
-    endian = cdr_endian(data)
-    try:
-        sec, nanosec, length = struct.unpack_from(endian + 'iII', data, 4)
-        offset = 16 + length                                  # past header.frame_id
-        offset += -offset % 4
-        (count,) = struct.unpack_from(endian + 'I', data, offset)
-        offset += 4
-        names = []
-        for _ in range(count):
-            offset += -offset % 4
-            (length,) = struct.unpack_from(endian + 'I', data, offset)
-            if length < 1 or offset + 4 + length > len(data):
-                raise ValueError('a joint name runs past the message')
-            names.append(bytes(data[offset + 4:offset + 3 + length]).decode())
-            offset += 4 + length
-        arrays = []
-        for _ in range(_ARRAYS):
-            offset += -offset % 4
-            (count,) = struct.unpack_from(endian + 'I', data, offset)
-            offset += 4
-            if count:
-                offset += -(offset - 4) % 8
-            arrays.append(struct.unpack_from(f'{endian}{count}d', data, offset))
-            offset += 8 * count
-    except (struct.error, UnicodeDecodeError) as error:
-        raise ValueError(f'not a serialized JointState: {error}') from None
-    return RawJointState(sec * 1_000_000_000 + nanosec, names, *arrays)
 
 
 def ground_truth(data: bytes, clock: SampleClock):

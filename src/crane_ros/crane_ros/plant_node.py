@@ -41,6 +41,7 @@ from crane_core.controller import config_for_goal, InfeasibleTaskError
 from crane_core.metrics import MoveMetrics
 from crane_core.simulation import SimulatedCrane
 from crane_core.stamped_commands import CommandLateness, StampedCommands
+from crane_ros.cdr import clock_data, wrench_stamped_data
 from crane_ros.messages import (accepted_move, joint_state, LATCHED_QOS,
                                 metrics_status, RELIABLE_QOS, SampleClock, STATE_QOS)
 from crane_ros.runtime import (CraneNode, declare, Health, load_crane_config, main_for,
@@ -208,6 +209,7 @@ class PlantNode(CraneNode):
             self.crane.set_command(self.command_input, value)
 
     def _publish_sample(self) -> None:
+        """Publish the sample's ground truth, and its clock and forces, as CDR bytes (cdr)."""
         sample, (p, v, theta, omega) = self.crane.sample, self.crane.state
         if sample % self.samples_per_state == 0:
             try:
@@ -216,14 +218,10 @@ class PlantNode(CraneNode):
             except RuntimeError:        # rclpy's RCLError: the middleware could not take it
                 self.health.count('dropped_states')
         if sample % self.samples_per_clock == 0:
-            stamp = self.clock.stamp(sample)
-            self.clock_publisher.publish(Clock(clock=stamp))
-            for publisher, value in ((self.force_publisher, self.last_force),
-                                     (self.disturbance_publisher, self.last_disturbance)):
-                wrench = WrenchStamped()
-                wrench.header.stamp = stamp
-                wrench.wrench.force.x = value
-                publisher.publish(wrench)
+            stamp = sample * self.clock.t_0_ns
+            self.clock_publisher.publish(clock_data(stamp))
+            self.force_publisher.publish(wrench_stamped_data(stamp, self.last_force))
+            self.disturbance_publisher.publish(wrench_stamped_data(stamp, self.last_disturbance))
 
 
 def state_decimation(period: float, config) -> int:

@@ -9,12 +9,12 @@ a real crane this node is not run: the encoder and the swing sensor publish ``me
 themselves.
 """
 
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from crane_core.sensing import SensorModel
-from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state,
-                                SampleClock, stamp_ns, STATE_QOS)
+from crane_ros.cdr import read_joint_state
+from crane_ros.messages import (EVERY_MEASUREMENT_QOS, full_state, joint_state, SampleClock,
+                                STATE_QOS)
 from crane_ros.runtime import CraneNode, Health, load_crane_config, main_for
 
 
@@ -28,34 +28,30 @@ class SensorNode(CraneNode):
         self.model = SensorModel(self.config)
         self.ideal = self.config.sensing.ideal
         self.last_sample = -1
-        self.last_published: list[JointState] = []
+        self.last_published: list[bytes] = []      # serialized JointStates
         self.health = Health(self, {'dropped_inputs': 0})
         self.publisher = self.create_publisher(JointState, 'measurements', EVERY_MEASUREMENT_QOS)
         self.create_subscription(JointState, 'state', self._on_raw_state, STATE_QOS, raw=True)
 
     def _on_raw_state(self, serialized: bytes) -> None:
-        """Read the stamp from the CDR bytes; deserialize only the samples the sensor takes.
+        """Take a ground-truth sample, read from its CDR bytes (crane_ros.cdr, less CPU).
 
         The sensor samples (and, its delay being whole sensor periods, delivers) every
         ``decimation`` plant samples; the ground truth comes at that rate or faster.
         """
         try:
-            sample = self.clock.sample_at(stamp_ns(serialized))
+            message = read_joint_state(serialized)
+            sample = self.clock.sample_at(message.stamp_ns)
         except ValueError:
-            sample = -1                              # not even a stamp
-        if self.stamp_impossible(sample, self.clock):
+            message, sample = None, -1                  # not a JointState
+        state = full_state(message) if message is not None else None
+        if state is None or self.stamp_impossible(sample, self.clock):
             self.health.count('dropped_inputs')
+            self.get_logger().warn('dropped a malformed, non-finite or impossibly stamped '
+                                   'state sample', throttle_duration_sec=5.0)
             return
-        if sample % self.model.decimation == 0 or sample == self.last_sample:
-            self._on_state(sample, deserialize_message(serialized, JointState))
-
-    def _on_state(self, sample: int, message: JointState) -> None:
-        state = full_state(message)
-        if state is None:
-            self.health.count('dropped_inputs')
-            self.get_logger().warn('dropped a malformed or non-finite state sample',
-                                   throttle_duration_sec=5.0)
-            return
+        if sample % self.model.decimation and sample != self.last_sample:
+            return                                   # between two of the sensor's samples
         if sample == self.last_sample:               # the simulator waits: say it again
             for measurement in self.last_published:
                 self.publisher.publish(measurement)
@@ -65,8 +61,7 @@ class SensorNode(CraneNode):
         self.last_sample = sample
         if self.ideal:
             p, v, theta, omega = state
-            outgoing = ([joint_state(self.clock, sample, (p, theta), (v, omega))]
-                        if sample % self.model.decimation == 0 else [])
+            outgoing = [joint_state(self.clock, sample, (p, theta), (v, omega))]
         else:
             outgoing = [joint_state(self.clock, m.sample, (m.position, m.swing))
                         for m in self.model.observe(sample, state)]

@@ -3,15 +3,18 @@
 import math
 import random
 
+from geometry_msgs.msg import WrenchStamped
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import get_typestore, Stores
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from crane_ros.cdr import (clock_data, joint_state_data, read_joint_state, stamp_ns,
+                           wrench_stamped_data)
 from crane_ros.messages import (accepted_move, accepted_status, AcceptedMove, answers,
-                                ground_truth, joint_state, read_joint_state, rejected_status,
-                                SampleClock, stamp_ns)
+                                ground_truth, joint_state, rejected_status, SampleClock)
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -68,8 +71,7 @@ def test_what_is_not_a_joint_state_is_refused(data):
 
 
 def test_every_cut_of_a_message_is_refused_not_misread():
-    data = serialize_message(joint_state(SampleClock(0.0005), 3, (0.1, 0.2), (0.3, 0.4),
-                                         (5.0, 0.0)))
+    data = joint_state(SampleClock(0.0005), 3, (0.1, 0.2), (0.3, 0.4), (5.0, 0.0))
     for end in range(len(data)):
         with pytest.raises(ValueError):
             read_joint_state(data[:end])
@@ -77,15 +79,14 @@ def test_every_cut_of_a_message_is_refused_not_misread():
 
 def test_ground_truth_is_the_sample_the_state_and_the_force():
     clock = SampleClock(0.0005)
-    data = serialize_message(joint_state(clock, 1234, (0.5, -0.01), (0.2, 0.03), (4.5, 0.0)))
+    data = joint_state(clock, 1234, (0.5, -0.01), (0.2, 0.03), (4.5, 0.0))
     assert ground_truth(data, clock) == (1234, (0.5, 0.2, -0.01, 0.03), 4.5)
     bad = [joint_state(clock, 1, (math.nan, 0.0), (0.0, 0.0)),          # non-finite
            joint_state(clock, 1, (0.0, 0.0), (0.0, 0.0), (math.inf,)),
            joint_state(clock, 1, (0.0, 0.0), ())]                        # no velocities
-    renamed = joint_state(clock, 1, (0.0, 0.0), (0.0, 0.0))
-    renamed.name = ['swing', 'trolley']
-    for message in [*bad, renamed]:
-        assert ground_truth(serialize_message(message), clock) is None
+    renamed = joint_state_data(clock.t_0_ns, ['swing', 'trolley'], (0.0, 0.0), (0.0, 0.0))
+    for data in [*bad, renamed]:
+        assert ground_truth(data, clock) is None
     assert ground_truth(b'\x00\x01\x00\x00garbage', clock) is None
 
 
@@ -99,3 +100,23 @@ def test_a_client_matches_its_own_answer_on_goal_status_only():
     assert answers(accepted, 'ab' * 16, 0.1, 3.0)
     assert not answers(accepted, 'cd' * 16, 0.1, 3.0) and not answers(accepted, '', 0.1, 3.0)
     assert accepted_move(accepted) == AcceptedMove(0, 0.1, 3.0, 0.01)
+
+
+def test_what_the_nodes_write_is_what_rclpy_reads():
+    # rclpy's own bytes differ only in padding it leaves unset and a tail it rounds up
+    for message in random_joint_states(500, seed=9):
+        message.header.frame_id = ''                # the only frame_id the nodes write
+        stamp = message.header.stamp
+        data = joint_state_data(stamp.sec * 1_000_000_000 + stamp.nanosec, message.name,
+                                message.position, message.velocity, message.effort)
+        assert deserialize_message(data, JointState) == message
+        theirs = STORE.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
+        assert list(theirs.name) == list(message.name)
+        assert list(theirs.effort) == list(message.effort)
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 12, 500_000
+    assert deserialize_message(clock_data(12_000_500_000), Clock) == clock
+    wrench = WrenchStamped()
+    wrench.header.stamp.sec, wrench.header.stamp.nanosec = 3, 9
+    wrench.wrench.force.x = -2.5
+    assert deserialize_message(wrench_stamped_data(3_000_000_009, -2.5), WrenchStamped) == wrench
