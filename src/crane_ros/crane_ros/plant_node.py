@@ -4,7 +4,8 @@ Publishes ``state`` (sensor_msgs/JointState, every ``ground_truth_period``, by d
 sensor's period: positions, velocities, and as the trolley's effort the actuating force that
 acted over the plant interval t_0 *before* the sample), ``actuating_force`` and
 ``disturbance`` (geometry_msgs/WrenchStamped, force.x [N]),
-``/clock`` every 10 ms of sim time, and ``move/metrics`` (diagnostic_msgs/DiagnosticStatus)
+``/clock`` (every 10 ms of sim time in realtime; in lockstep at each command instant, where
+time stands until the command comes), and ``move/metrics`` (diagnostic_msgs/DiagnosticStatus)
 once per move: the move's metrics from every integration step, so that they never depend on
 a reader keeping up. The move is the one the controller announces on ``goal/status``. Takes
 ``cmd/accel`` (geometry_msgs/AccelStamped, accel.linear.x [m/s^2], through the drive) or
@@ -49,7 +50,7 @@ from crane_ros.runtime import (CraneNode, declare, Health, load_crane_config, ma
 from crane_ros.topics import CLOCK_TOPIC
 
 HEARTBEAT_S = 0.2
-CLOCK_PERIOD_S = 0.01      # /clock, actuating_force and disturbance: 100 Hz of sim time
+FORCE_PERIOD_S = 0.01      # actuating_force, disturbance and realtime /clock: 100 Hz
 REST_SPEED = 1e-6          # a quick stop in lockstep runs until the trolley is this slow [m/s]
 
 
@@ -73,7 +74,11 @@ class PlantNode(CraneNode):
                         if self.command_input == 'acceleration'
                         else partial(force_in_limits, config=self.config))
         self.samples_per_command = round(command_period / timing.t_0)
-        self.samples_per_clock = round(CLOCK_PERIOD_S / timing.t_0)
+        self.samples_per_force = round(FORCE_PERIOD_S / timing.t_0)
+        # lockstep: the nodes' sim time a command period at a time, the plant's own pace
+        # (each /clock goes to every node: ten a period were a third of the graph's messages)
+        self.samples_per_clock = (self.samples_per_command if self.mode == 'lockstep'
+                                  else self.samples_per_force)
         self.clock = SampleClock(timing.t_0)
         self.crane = SimulatedCrane(self.config)
         self.metrics = MoveMetrics()
@@ -217,9 +222,10 @@ class PlantNode(CraneNode):
                                                          (v, omega), (self.last_force, 0.0)))
             except RuntimeError:        # rclpy's RCLError: the middleware could not take it
                 self.health.count('dropped_states')
+        stamp = sample * self.clock.t_0_ns
         if sample % self.samples_per_clock == 0:
-            stamp = sample * self.clock.t_0_ns
             self.clock_publisher.publish(clock_data(stamp))
+        if sample % self.samples_per_force == 0:
             self.force_publisher.publish(wrench_stamped_data(stamp, self.last_force))
             self.disturbance_publisher.publish(wrench_stamped_data(stamp, self.last_disturbance))
 
