@@ -8,11 +8,13 @@ it is cut: which node, which callback, how many messages on which topic.
 """
 
 import json
+import os
 from pathlib import Path
 import shutil
+import time
 
 from crane_bringup.orchestrate import Graph
-from crane_bringup.run_parameters import RunOptions
+from crane_bringup.run_parameters import EXECUTABLES, RunOptions
 from crane_bringup.tables import plain
 from crane_core.config import CraneConfig
 
@@ -29,10 +31,26 @@ def measure(options_for, config: CraneConfig, nodes_yaml: Path) -> dict:
                 shutil.rmtree(stale)
         with Graph(options, config, nodes_yaml) as graph:
             graph.wait_connected()
+            before = move_cpu_s(graph)
             metrics, _ = graph.run_move()
-        result[kind] = {'wall_time_s': metrics['wall_time_s'],
+            during = {name: cpu - before[name] for name, cpu in move_cpu_s(graph).items()}
+        result[kind] = {'wall_time_s': metrics['wall_time_s'], 'move_cpu_s': during,
                         'nodes': read_profiles(options.profile)}
     return result
+
+
+def move_cpu_s(graph: Graph) -> dict[str, float]:
+    """Return the CPU time [s] so far of each node process, by node name, and of this one.
+
+    From /proc (utime and stime, in clock ticks): read at the goal and at the end of the
+    move, it is what the move cost each node, whatever their start and their stop took.
+    """
+    tick = os.sysconf('SC_CLK_TCK')
+    cpu = {MONITOR: time.process_time()}
+    for name, process in graph.processes.running.items():
+        fields = Path(f'/proc/{process.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        cpu[EXECUTABLES[name]] = (int(fields[11]) + int(fields[12])) / tick
+    return cpu
 
 
 def read_profiles(directory: Path) -> dict[str, dict]:
@@ -41,10 +59,14 @@ def read_profiles(directory: Path) -> dict[str, dict]:
             for path in sorted(directory.glob('*.json'))}
 
 
-def node_rows(nodes: dict[str, dict]) -> list[tuple]:
-    """Per node: start-up CPU, CPU after it, of which in callbacks (and in publish calls)."""
+def node_rows(run: dict) -> list[tuple]:
+    """Per node: CPU during the move, start-up CPU, CPU after it, of which in callbacks.
+
+    And of those, in publish calls. The monitor's process is this one: its start-up is not
+    the node's, and its CPU in the move is all of this process's.
+    """
     rows = []
-    for name, profile in nodes.items():
+    for name, profile in run['nodes'].items():
         in_callbacks = sum(c['cpu_s'] for c in profile['callbacks'].values())
         in_publishes = sum(p['cpu_s'] for p in profile['publishes'].values())
         if name == MONITOR:
@@ -52,7 +74,9 @@ def node_rows(nodes: dict[str, dict]) -> list[tuple]:
         else:
             start = profile['process_cpu_at_start_s']
             running = profile['process_cpu_s'] - start
-        rows.append((name, start, running, in_callbacks, in_publishes))
+        rows.append((name, run['move_cpu_s'][name], start, running, in_callbacks,
+                     in_publishes))
+    rows.append(('all', sum(row[1] for row in rows), '', '', '', ''))
     return rows
 
 
@@ -94,8 +118,9 @@ def format_report(result: dict) -> str:
             f'lockstep demo move, {kind}: {run["wall_time_s"]:.2f} s of wall time from the '
             'goal to the end of the hold',
             "  CPU time per node [s] (crane_run: the run's monitor, in this process):",
-            plain(('node', 'start-up', 'after it', 'in callbacks', 'of which publishing'),
-                  node_rows(nodes), formats=('', '.2f', '.2f', '.3f', '.3f'), indent='    '),
+            plain(('node', 'in the move', 'start-up', 'after it', 'in callbacks',
+                   'of which publishing'), node_rows(run),
+                  formats=('', '.2f', '.2f', '.2f', '.3f', '.3f'), indent='    '),
             '  callbacks (CPU of the thread that ran them):',
             plain(('node', 'callback', 'calls', 'CPU [s]', 'per call [us]'),
                   callback_rows(nodes), formats=('', '', 'd', '.3f', '.0f'),
