@@ -85,24 +85,25 @@ def rk4_step(state: State, actuating_force: float, disturbance: float, dt: float
     rad/s (w_n t_0 ~ 2e-3); the local error is O(t_0^5), which keeps the energy of the
     frictionless pendulum to well below 1e-9 of its swing energy over 100 s (tested).
     """
-    def derivative(s: Sequence[float]) -> State:
-        force = actuating_force + disturbance
-        if friction is not None:
-            force -= friction_force(s[1], friction)  # (3): F = F_a - F_r + d
-        trolley, swing = accelerations(s, force, plant)
-        return s[1], trolley, s[3], swing
+    applied = actuating_force + disturbance
 
+    def slopes(v: float, theta: float, omega: float) -> tuple[float, float]:
+        force = applied if friction is None else applied - friction_force(v, friction)  # (3)
+        return accelerations((0.0, v, theta, omega), force, plant)
+
+    # the stages' p' and theta' are their v and omega: only v and omega need slopes()
     p, v, th, om = state
-    k1 = derivative(state)
     h = 0.5 * dt
-    k2 = derivative((p + h * k1[0], v + h * k1[1], th + h * k1[2], om + h * k1[3]))
-    k3 = derivative((p + h * k2[0], v + h * k2[1], th + h * k2[2], om + h * k2[3]))
-    k4 = derivative((p + dt * k3[0], v + dt * k3[1], th + dt * k3[2], om + dt * k3[3]))
+    a1, b1 = slopes(v, th, om)
+    v2, th2, om2 = v + h * a1, th + h * om, om + h * b1
+    a2, b2 = slopes(v2, th2, om2)
+    v3, th3, om3 = v + h * a2, th + h * om2, om + h * b2
+    a3, b3 = slopes(v3, th3, om3)
+    v4, th4, om4 = v + dt * a3, th + dt * om3, om + dt * b3
+    a4, b4 = slopes(v4, th4, om4)
     w = dt / 6.0
-    return (p + w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-            v + w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-            th + w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
-            om + w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]))
+    return (p + w * (v + 2.0 * (v2 + v3) + v4), v + w * (a1 + 2.0 * (a2 + a3) + a4),
+            th + w * (om + 2.0 * (om2 + om3) + om4), om + w * (b1 + 2.0 * (b2 + b3) + b4))
 
 
 class ParameterSchedule:

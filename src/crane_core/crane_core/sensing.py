@@ -63,6 +63,9 @@ class SensorModel:
         return delivered
 
 
+OBSERVED = slice(0, 4, 2)    # the state's entries the sensors measure: p and theta (a view)
+
+
 class StateEstimator:
     """Kalman filter for [p, v, theta, omega] from position and swing measurements.
 
@@ -79,7 +82,6 @@ class StateEstimator:
         self._accel_noise = config.estimator.accel_noise
         self._measurement_noise = np.diag([sensing.encoder_resolution**2 / 12.0,
                                            sensing.swing_noise**2])
-        self._observe = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         self._x = np.array(start_state, dtype=float)
         self._covariance = (np.eye(4) * config.estimator.initial_std**2
                             if start_covariance is None
@@ -115,15 +117,20 @@ class StateEstimator:
                                                   measurement.sample)
         self._sample = measurement.sample
         self._commands.forget_before(measurement.sample)
-        observed = np.array([measurement.position, measurement.swing])
-        if not np.all(np.isfinite(observed)):
+        if not (math.isfinite(measurement.position) and math.isfinite(measurement.swing)):
             self.dropped += 1
             return
-        c, r = self._observe, self._measurement_noise
-        innovation = observed - c @ self._x
-        gain = self._covariance @ c.T @ np.linalg.inv(c @ self._covariance @ c.T + r)
-        self._x = self._x + gain @ innovation
-        self._covariance = (np.eye(4) - gain @ c) @ self._covariance
+        # C = [[1, 0, 0, 0], [0, 0, 1, 0]] takes p and theta: C x, C P and P C^T are those
+        # entries, rows and columns of x and P, and S = C P C^T + R is inverted in closed
+        # form (2 x 2), which costs a fraction of np.linalg.inv on so small a matrix
+        x, covariance = self._x, self._covariance
+        rows, columns = covariance[OBSERVED], covariance[:, OBSERVED]
+        (a, b), (c, d) = rows[:, OBSERVED] + self._measurement_noise
+        inverse = np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+        gain = columns @ inverse
+        innovation = np.array([measurement.position - x[0], measurement.swing - x[2]])
+        self._x = x + gain @ innovation
+        self._covariance = covariance - gain @ rows                 # (I - K C) P
 
     def estimate(self, at: int) -> np.ndarray:
         """Return [p, v, theta, omega] predicted to plant sample ``at`` (>= the last measured)."""

@@ -170,7 +170,7 @@ class ControllerNode(GoalHandling, ControllerReports, ControllerSupervision, Cra
                 'in a graph of its own')
 
     def _now(self) -> int:
-        return self.clock.sample(self.get_clock().now().to_msg())
+        return self.clock.sample_at(self.get_clock().now().nanoseconds)
 
     # -- commands --------------------------------------------------------------------------
     def _on_estimate(self, message: JointState) -> None:

@@ -51,7 +51,7 @@ class CraneNode(ProfiledNode):
         a real crane the host's clock, which must then be synchronized with the drive's
         (chrony, PTP).
         """
-        now = clock.sample(self.get_clock().now().to_msg())
+        now = clock.sample_at(self.get_clock().now().nanoseconds)     # no message built
         return sample < 0 or sample > now + round(MAX_AHEAD_S / clock.t_0)
 
 
