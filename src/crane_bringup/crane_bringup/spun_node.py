@@ -4,6 +4,7 @@ The base of every rclpy client of the command line: the run's monitor, the servi
 the move, status and switch clients, the re-run's driver, the player, the link check.
 """
 
+import math
 from pathlib import Path
 import sys
 import threading
@@ -72,15 +73,24 @@ class SpunNode:
             self.changed.notify_all()
 
     def wait_until(self, done, timeout: float, check) -> bool:
-        """Wait until ``done()``, checking the processes with ``check`` meanwhile."""
+        """Wait until ``done()``, checking the processes with ``check`` every CHECK_S meanwhile.
+
+        ``done()`` is asked at every change the spin thread reports (a lockstep move's
+        period boundaries come a hundred times a second); ``check`` (processes polled, the
+        graph's node names listed) only every CHECK_S: called at each change it was half
+        the CPU this process spent on a move, which the graph's nodes then lacked.
+        """
         deadline = wall.monotonic() + timeout
+        checked = -math.inf
         with self.changed:
             while not done():
-                left = deadline - wall.monotonic()
-                if left <= 0.0:
+                now = wall.monotonic()
+                if now >= deadline:
                     return False
-                check()
-                self.changed.wait(min(CHECK_S, left))
+                if now - checked >= CHECK_S:
+                    check()
+                    checked = now
+                self.changed.wait(min(CHECK_S, deadline - now))
         return True
 
     def wait_for(self, done, timeout: float) -> bool:
