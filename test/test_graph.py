@@ -16,6 +16,8 @@ from crane_core.registry import make_controller
 from crane_core.simulation import simulate
 from crane_ros.messages import EVERY_MEASUREMENT_QOS, MEASUREMENT_QOS, RELIABLE_QOS
 
+WAIT_S = 30.0               # for what the graph says next, on a busy machine
+
 
 @pytest.mark.parametrize('scenario, controller', [
     ('nominal', 'mpc'), ('impulse', 'mpc'), ('rope_change', 'mpc'), ('nominal', 'eem')])
@@ -44,12 +46,18 @@ def test_periods_that_reach_the_solver_bound_are_counted_and_lockstep_is_still_b
         graph, short_move):
     # A bound of one iteration a period binds often; the period applies the last plan's move.
     config, running = graph(*short_move, 'mpc.period_iterations=1')
+    mpc = make_controller('mpc', config)
+    batch_run = simulate(config, mpc)
+    bound = sum(r.bound_reached for r in mpc.reports)
     with running:
         running.wait_connected()
         metrics, _ = running.run_move()
-    mpc = make_controller('mpc', config)
-    assert_batch_metrics(metrics, config, simulate(config, mpc))
-    bound = sum(r.bound_reached for r in mpc.reports)
+        # the count outlives the move: the controller's idle report (1 Hz) carries it too
+        monitor = running.monitor
+        assert monitor.wait_for(lambda: 'instant' not in monitor.health['crane_controller'],
+                                WAIT_S)
+        assert monitor.counter('bound_periods') == bound
+    assert_batch_metrics(metrics, config, batch_run)
     assert bound > 0 and metrics['bound_periods'] == bound
 
 

@@ -74,7 +74,12 @@ class ControllerReports:
         next goal.
         """
         if not self._moving():
-            values = {'dropped_inputs': self.dropped_inputs, 'rejected_goals': self.rejected_goals}
+            # every counter, as in a period's report: a reader keeps a node's latest values,
+            # and the move's counts must not vanish once the move is over
+            values = {'softened_periods': self.softened_periods,
+                      'bound_periods': self.bound_periods,
+                      'deadline_misses': self.deadline_misses,
+                      'dropped_inputs': self.dropped_inputs, 'rejected_goals': self.rejected_goals}
             if self.estimate is not None:
                 values['estimate_sample'] = self.estimate[0]
             stopped = self.move.stop_reason if self.move is not None else None
