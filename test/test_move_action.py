@@ -184,16 +184,21 @@ def test_a_running_goal_leaves_the_servers_executor_waiting_and_its_result_comes
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
+    made = []           # destroyed before the context: a node left would outlive the test
     try:
-        server_node, client_node = (Node(name, context=context) for name in ('srv', 'cli'))
+        server_node, client_node = (Node(name, context=context)
+                                    for name in ('goal_server', 'goal_client'))
+        made += [server_node, client_node]
         handles = []
         server = EndedGoalServer(server_node, MoveTrolley, 'move_trolley',
                                  handle_accepted_callback=lambda h: (h.execute(),
                                                                      handles.append(h)))
         client = ActionClient(client_node, MoveTrolley, 'move_trolley')
+        made += [server, client]
         executor = EventsExecutor(context=context)
         executor.add_node(server_node)
         executor.add_node(client_node)
+        made.append(executor)
 
         def spin_until(done):
             deadline = wall.monotonic() + WAIT_S
@@ -215,6 +220,12 @@ def test_a_running_goal_leaves_the_servers_executor_waiting_and_its_result_comes
         spin_until(result.done)
         assert result.result().status == GoalStatus.STATUS_SUCCEEDED
         assert result.result().result.reason == 'arrived'
-        executor.shutdown()
     finally:
+        for entity in reversed(made):       # executor, action client and server, nodes
+            if isinstance(entity, Node):
+                entity.destroy_node()
+            elif isinstance(entity, (ActionClient, EndedGoalServer)):
+                entity.destroy()
+            else:
+                entity.shutdown()
         rclpy.try_shutdown(context=context)
