@@ -16,6 +16,7 @@ from rclpy.experimental import EventsExecutor
 
 from crane_ros.messages import of_crane
 from crane_ros.profiled_node import ProfiledNode
+from crane_ros.runtime import spin_a_while
 
 CHECK_S = 0.1       # how often a wait looks at the node processes, at the longest
 
@@ -61,7 +62,7 @@ class SpunNode:
 
     def _spin(self) -> None:
         while not self.closing:
-            self.executor.spin_once(timeout_sec=CHECK_S)      # sees ``closing`` this often
+            spin_a_while(self.executor, CHECK_S)      # sees ``closing`` this often
 
     def crane_statuses(self, message: DiagnosticArray) -> list:
         """Return the statuses of a /diagnostics message that are this node's crane's."""

@@ -32,7 +32,7 @@ from crane_bag.writer import BagWriter
 from crane_core.config import ConfigError
 from crane_ros.messages import metrics_of, node_status, RELIABLE_QOS
 from crane_ros.profiled_node import ProfiledNode
-from crane_ros.runtime import (bad_input_exits, declare, SPIN_TIMEOUT_S, steady_clock,
+from crane_ros.runtime import (bad_input_exits, declare, spin_a_while, steady_clock,
                                stop_on_signals)
 from crane_ros.topics import (message_class, profile_dict, RECORDED_BY_DEFAULT,
                               recording_qos)
@@ -202,7 +202,7 @@ def main() -> None:
             executor = EventsExecutor()
             executor.add_node(node)
             while not stop.is_set():
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin_a_while(executor)
             node.drain(executor)
         finally:
             if node is not None:

@@ -20,6 +20,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from crane_core.config import (build_config, config_document, config_value, ConfigError,
                                CraneConfig, read_config)
@@ -227,6 +228,18 @@ def stop_on_signals() -> threading.Event:
     return _STOP
 
 
+def spin_a_while(executor, seconds: float = SPIN_TIMEOUT_S) -> None:
+    """Run ``executor``'s callbacks for ``seconds``, all of them in C++ without a return.
+
+    spin_once comes back to Python after each event, and a loop around it paid that (and
+    its stop check) per message: a fifth of a reader's CPU per message here. Waiting on a
+    Future that is never done (a new one each time: each wait adds a done callback to it)
+    keeps the events executor's loop in C++ until the timeout, which is as soon as a stop
+    signal is seen.
+    """
+    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
+
+
 def deliver_published(node: Node) -> None:
     """Wait, DELIVERY_WAIT_S at most, until every reliable reader has what the node published.
 
@@ -258,7 +271,7 @@ def main_for(node_class) -> None:
             node = node_class()
             executor.add_node(node)
             while not stop.is_set():
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin_a_while(executor)
             node.before_exit(executor)
             deliver_published(node)
         finally:
