@@ -4,10 +4,11 @@ rclpy publishes bytes as they are (``Publisher.publish(bytes)``) and hands a ``r
 subscription the bytes it received: a node that writes and reads them itself skips building
 a Python message, converting it to C and (de)serializing it, for each of the thousands of
 ground-truth samples, measurements and clock ticks of a move (``./crane bench --profile``
-prints what each publish costs). What is written here is byte for byte what rclpy
-serializes (little-endian CDR, an empty frame_id), so the bags are unchanged; the readers
-take either byte order. Fields align to their size, counted from the end of the 4-byte
-encapsulation header.
+prints what each publish costs). What is written here is the message rclpy serializes
+(little-endian CDR, an empty frame_id), but for the bytes rclpy leaves unset: its padding
+holds whatever its buffer held, and it rounds the length up. Any CDR reader reads the same
+message from either (tested with rclpy and rosbags); the readers here take either byte
+order. Fields align to their size, counted from the end of the 4-byte encapsulation header.
 """
 
 from functools import lru_cache

@@ -28,7 +28,7 @@ class EndedGoalServer(ActionServer):
     rclpy's task that sends the result is made at the goal's end (``finish``), when the result
     is known. A task awaiting a Future is resumed by polling in rclpy 7.1 (Jazzy): with one
     pending, the events executor's spin_once returns at once, and the node spun a core at
-    100 % for as long as a goal ran (rclpy issue 1405; 270 000 spins a second measured here),
+    100 % for as long as a goal ran (rclpy issue 1405; test_move_action counts the spins),
     which on a 2-core machine was half the CPU the graph had.
     """
 
